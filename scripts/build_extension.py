@@ -8,6 +8,7 @@ import importlib.util
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -59,12 +60,13 @@ def main(argv=None):
     args = parser.parse_args(argv)
     tool = blender_ext()
     wheels = download_wheels(REPO / "build" / "wheels")
-    source = REPO / "build" / "zzavatar"
-    stage(source, wheels)
     out = Path(args.output).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    subprocess.run([sys.executable, str(tool), "build", "--source-dir", str(source),
-                    "--output-dir", str(out)], check=True)
+    with tempfile.TemporaryDirectory(prefix="zzavatar-build-") as tmp:   # builds may run side by side
+        source = Path(tmp) / "zzavatar"
+        stage(source, wheels)
+        subprocess.run([sys.executable, str(tool), "build", "--source-dir", str(source),
+                        "--output-dir", str(out)], check=True)
     zips = sorted(out.glob("zzavatar-*.zip"), key=lambda p: p.stat().st_mtime)
     subprocess.run([sys.executable, str(tool), "validate", str(zips[-1])], check=True)
     print(zips[-1])

@@ -149,6 +149,26 @@ def test_facing_yaw_detector_and_mirror():
     assert FacingMode("follow").apply(PoseSample(0, quarter)).positions is not None
 
 
+def test_facing_yaw_uses_the_pairs_it_sees():
+    tpl = template()
+    turned = qt.rotate(qt.from_axis_angle(Y, np.radians(-40)), tpl.positions)
+    sl, sr, hl = INDEX["SHOULDER_LEFT"], INDEX["SHOULDER_RIGHT"], INDEX["HIP_LEFT"]
+    hips_only = turned.copy()
+    hips_only[sl] = np.nan                              # a shoulder lost: the hips decide
+    assert np.isclose(facing_yaw(hips_only), np.radians(40))
+    states = np.full(25, 2, np.int8)
+    states[sr] = 0                                      # not tracked: its (finite) position ignored
+    moved = turned.copy()
+    moved[sr] += [0.0, 0.0, 5.0]
+    assert np.isclose(facing_yaw(moved, states), np.radians(40))
+    assert not np.isclose(facing_yaw(moved), np.radians(40))
+    states[hl] = 0
+    assert facing_yaw(moved, states) is None            # no left-right pair seen
+    no_up = turned.copy()
+    no_up[INDEX["TORSO"]] = np.nan                      # no spine: up is the sensor's y
+    assert np.isclose(facing_yaw(no_up), np.radians(40))
+
+
 def test_kinect_relabelling_when_turned_away_is_detected():
     tpl = template()
     det = FacingDetector()

@@ -50,28 +50,44 @@ class AvatarDriver:
         self._root_rt = np.ascontiguousarray(np.swapaxes(self.rest[self.roots], 1, 2))
         self._locations = np.zeros((len(self.names), 3))
         self._root_index = np.flatnonzero(self.roots)
+        # apply()'s location rows: a slice for the usual single root (a cheaper write).
+        r = self._root_index
+        self._root_rows = slice(int(r[0]), int(r[0]) + 1) if len(r) == 1 else r
+        self._locations32 = np.zeros((len(self.names), 3), np.float32)
 
     def basis(self, pose):
         """Pose-bone rotation_quaternion (B, 4) and location (B, 3) values for a solved pose."""
-        local = pose.local.take(self.order, 0)
-        if _vecdot is not None:
-            quats = _vecdot(self._maps, local[:, None, :])
-        else:
-            quats = (self._maps @ local[:, :, None])[:, :, 0]
+        quats = self._quaternions(pose)
         locations = self._locations.copy()
-        if self.follow:
-            move = _Y_TO_Z_MATRIX.dot(pose.translation)
-            if self.origin is None:
-                self.origin = move.copy()
-            locations[self._root_index] = self._root_rt.dot(move - self.origin)
+        move = self._root_locations(pose)
+        if move is not None:
+            locations[self._root_index] = move
         return quats, locations
 
+    def _quaternions(self, pose):
+        local = pose.local.take(self.order, 0)
+        if _vecdot is not None:
+            return _vecdot(self._maps, local[:, None, :])
+        return (self._maps @ local[:, :, None])[:, :, 0]
+
+    def _root_locations(self, pose):
+        """The root bones' locations (R, 3) following the user's torso, or None when not following."""
+        if not self.follow:
+            return None
+        move = _Y_TO_Z_MATRIX.dot(pose.translation)
+        if self.origin is None:
+            self.origin = move.copy()
+        move -= self.origin
+        return self._root_rt.dot(move)
+
     def apply(self, pose):
-        """Set every pose bone in one foreach_set per property."""
-        quats, locations = self.basis(pose)
+        """Set every pose bone in one foreach_set per property (the others' locations stay 0)."""
+        locations = self._locations32
+        move = self._root_locations(pose)
+        locations[self._root_rows] = 0.0 if move is None else move
         bones = self.obj.pose.bones
-        bones.foreach_set("rotation_quaternion", quats.astype(np.float32).ravel())
-        bones.foreach_set("location", locations.astype(np.float32).ravel())
+        bones.foreach_set("rotation_quaternion", self._quaternions(pose).astype(np.float32).reshape(-1))
+        bones.foreach_set("location", locations.reshape(-1))
         self.obj.update_tag(refresh={"DATA"})
 
     def rest_pose(self):

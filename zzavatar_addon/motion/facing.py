@@ -36,12 +36,13 @@ _UP_ROWS = (2 * len(_LEFT), 2 * len(_LEFT) + 1)
 def facing_yaw(positions, states=None):
     """Yaw (rad, -pi..pi) of the body's forward direction, or None if it cannot be seen."""
     # Six joints only: plain float arithmetic (numpy's per-call cost dominates on 3-vectors).
-    sub = np.asarray(positions, dtype=np.float64).take(_ROWS, 0)
-    ok = np.isfinite(sub).all(-1)
-    if states is not None:
-        ok &= np.asarray(states).take(_ROWS) > 0
-    ok = ok.tolist()
-    p = sub.tolist()
+    p = np.asarray(positions, dtype=np.float64).take(_ROWS, 0).tolist()
+    fin = math.isfinite
+    if states is None:
+        ok = [fin(a) and fin(b) and fin(c) for a, b, c in p]
+    else:
+        ok = [s > 0 and fin(a) and fin(b) and fin(c)
+              for s, (a, b, c) in zip(np.asarray(states).take(_ROWS).tolist(), p)]
     lx = ly = lz = 0
     seen = False
     for l, r in _PAIRS:

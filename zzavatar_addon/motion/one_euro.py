@@ -18,6 +18,7 @@ from . import quaternions as qt
 DEFAULT_DT = 1.0 / 30.0
 # Row dot products: numpy >= 2's vecdot ufunc, else einsum.
 _vdot = getattr(np, "vecdot", None) or (lambda a, b: np.einsum("...i,...i->...", a, b))
+_min = np.minimum.reduce
 
 
 def alpha(cutoff, dt):
@@ -72,7 +73,7 @@ class OneEuroPositions(_Euro):
     def filter(self, sample):
         x = sample.positions
         states = sample.states
-        smin = int(states.min())
+        smin = int(_min(states))
         if smin > 0 and self.x is not None and self._x_finite and math.isfinite(x.sum()):
             return self._filter_all(sample, x, smin)
         ok = (states > 0) & np.isfinite(x).all(-1)
@@ -104,18 +105,23 @@ class OneEuroPositions(_Euro):
 
 
     def _filter_all(self, sample, x, smin):
-        """filter() when every joint is seen now and was before (the same arithmetic)."""
+        """filter() when every joint is seen now and was before (the same arithmetic, with
+        the scalar factors folded: fewer numpy calls on these small arrays)."""
         dt = self._dt(sample.timestamp)
         prev = self.x
         delta = x - prev
-        speed = np.sqrt(_vdot(delta, delta)) / dt
         ad = alpha(self.d_cutoff, dt)
-        dx = self.dx + ad * (speed - self.dx)
-        cutoff = self.min_cutoff + self.beta * dx
+        dx = np.sqrt(_vdot(delta, delta))
+        dx *= ad / dt
+        dx += (1.0 - ad) * self.dx
+        k = 2.0 * math.pi * dt      # alpha(fc) = k fc / (k fc + 1), fc = min_cutoff + beta dx
+        r = dx * (k * self.beta)
+        r += k * self.min_cutoff
         if smin == 1:
-            cutoff = np.where(sample.states == 1, cutoff * self.inferred_scale, cutoff)
-        a = alpha(cutoff, dt)
-        out = prev + a[:, None] * delta
+            r = np.where(sample.states == 1, r * self.inferred_scale, r)
+        a = r / (r + 1.0)
+        out = delta * a[:, None]
+        out += prev
         self.dx = dx
         self.x = out
         self.t = sample.timestamp

@@ -107,6 +107,14 @@ class SolvedPose:
         self.timestamp = float(timestamp)
         self.angles = angles   # classic solver: (J, 2) theta, phi per bone; else None
 
+    @classmethod
+    def of_arrays(cls, local, world, translation, solved, body, timestamp):
+        """A pose from arrays as stored (and a float timestamp), kept as they are."""
+        p = object.__new__(cls)
+        p.local, p.world, p.translation, p.solved, p.body, p.timestamp, p.angles = (
+            local, world, translation, solved, body, timestamp, None)
+        return p
+
     def copy(self):
         return SolvedPose(self.local.copy(), self.world.copy(), self.translation.copy(),
                           self.solved.copy(), self.body.copy(), self.timestamp,

@@ -31,8 +31,24 @@ class PoseSample:
                              else np.asarray(orientations, dtype=np.float64).reshape(JOINT_COUNT, 4))
         self.user_id = int(user_id)
 
+    @classmethod
+    def of_arrays(cls, timestamp, positions, states, orientations=None, user_id=0):
+        """A sample from values already of the stored types and shapes (float, (25, 3) float64,
+        (25,) int8, (25, 4) float64 or None, int), kept as they are: no checks, no copies."""
+        s = object.__new__(cls)
+        s.timestamp, s.positions, s.states, s.orientations, s.user_id = (
+            timestamp, positions, states, orientations, user_id)
+        return s
+
     def copy(self, **changes):
         """A copy with some fields replaced."""
+        if len(changes) == 1 and "positions" in changes:
+            positions = changes["positions"]
+            if (type(positions) is np.ndarray and positions.dtype == np.float64
+                    and positions.shape == (JOINT_COUNT, 3)):
+                o = self.orientations
+                return PoseSample.of_arrays(self.timestamp, positions, self.states.copy(),
+                                            None if o is None else o.copy(), self.user_id)
         fields = {"timestamp": self.timestamp, "positions": self.positions.copy(),
                   "states": self.states.copy(),
                   "orientations": None if self.orientations is None else self.orientations.copy(),

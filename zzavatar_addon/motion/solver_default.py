@@ -398,6 +398,7 @@ _IDROW = qt.IDENTITY[None, :]
 _HORN3 = _HORN.reshape(3, 3, 16)
 # 4D and 3D row dot products: numpy >= 2's vecdot ufunc, else einsum (Blender 4.2's numpy 1.26).
 _vdot = getattr(np, "vecdot", None) or (lambda a, b: np.einsum("...i,...i->...", a, b))
+_min = np.minimum.reduce     # ndarray.min without its Python-level wrapper
 
 
 def _eigh_check():
@@ -515,6 +516,8 @@ class _FastPlan:
         self.twist_forms = np.ascontiguousarray(
             np.concatenate([np.broadcast_to(np.eye(4), (nb, 4, 4)), self.rd], axis=1))   # (nb, 8, 4)
         self.ipr = np.array(ipr, np.int64)
+        self.ref_held = bool((self.ipr >= nb + a_count).any())     # some reference is a held world
+        self._sign_rows = {}        # body sign patterns -> (count, 1) arrays
         self.ip = np.array(ip_g, np.int64)
         # world: [state, pose copy, state bodies, pose bodies]; local: [state, pose copy]
         bodies = nb + np.arange(a_count)
@@ -566,38 +569,39 @@ class _FastPlan:
             prev, lb_prev = world_prev.take(self.bones, 0), local_prev.take(self.bones, 0)
         body = vecs[:, :, 3]
         signs = []
-        flips = False
         for v, q, pb in zip(vals.tolist(), body.tolist(), body_prev.tolist()):
             if not v[3] - v[2] > 1e-9 * max(abs(v[0]), abs(v[3]), 1e-300):
                 return None
-            sg = -1.0 if q[0] < 0 else 1.0
-            if sg * (q[0] * pb[0] + q[1] * pb[1] + q[2] * pb[2] + q[3] * pb[3]) < 0:
-                sg = -sg
-            flips = flips or sg < 0
-            signs.append([sg])
-        if flips:
-            body = body * np.array(signs)
+            d = q[0] * pb[0] + q[1] * pb[1] + q[2] * pb[2] + q[3] * pb[3]
+            signs.append(d < 0 or (d == 0 and q[0] < 0))   # towards the previous body, else q0 >= 0
+        if True in signs:
+            key = tuple(signs)
+            rows = self._sign_rows.get(key)
+            if rows is None:
+                rows = self._sign_rows[key] = np.where(np.array(key), -1.0, 1.0)[:, None]
+            body = body * rows
 
         seg = self.dmat.dot(positions)
         n = np.sqrt(_vdot(seg, seg))
-        if not n.min() > 1e-9:
+        if not _min(n) > 1e-9:
             return None
         b = seg / n[:, None]
         # the transported rotation swing * prev = (prev - b prev d) / |.|
         w_tr = prev - _matvec(b.dot(_TL3).reshape(nb, 4, 4), _matvec(self.rd, prev))
         sn = np.sqrt(_vdot(w_tr, w_tr))
-        if not sn.min() > 1.4142135623730951e-6:       # 1 + a.b > 1e-12
+        sn_min = _min(sn)
+        if not sn_min > 1.4142135623730951e-6:       # 1 + a.b > 1e-12
             return None
         w_tr /= sn[:, None]
         # the twist: l = conj(ref) * w_tr's (l_w, -l_v.d)
-        ref = np.concatenate([w_tr, body, world_prev]).take(self.ipr, 0)
+        ref = np.concatenate([w_tr, body, world_prev] if self.ref_held else [w_tr, body]).take(self.ipr, 0)
         k2 = _matvec(self.twist_forms, w_tr).reshape(nb, 2, 4)     # w_tr, w_tr * d
         lp = _vdot(k2, ref[:, None, :])
-        if not _vdot(lp, lp).min() > 5e-13:            # folded straight back: 1 + a_ref.b > 1e-12
+        if not _min(_vdot(lp, lp)) > 5e-13:            # folded straight back: 1 + a_ref.b > 1e-12
             return None
         lw = lp[:, 0]
         half = np.arctan2(lp[:, 1] * lw, lw * lw)      # tau / 2 in (-pi / 2, pi / 2]
-        if self.no_flip or (self.steady is not None and sn.min() > self.steady):
+        if self.no_flip or (self.steady is not None and sn_min > self.steady):
             hl = self.hmts          # no swing large enough for the flip guard to bind
         else:
             hl = np.minimum(self.hmts, np.maximum(0.5 * FLIP_GUARD - np.arccos(np.minimum(0.5 * sn, 1.0)), 0.0))
@@ -611,7 +615,7 @@ class _FastPlan:
         par = np.concatenate([w_new, body, _IDROW]).take(self.ip, 0)
         lb = _matvec(par.dot(_TLC).reshape(nb, 4, 4), w_new)
         hemi = _vdot(lb, lb_prev)           # the other locals are the identity
-        if hemi.min() < 0:
+        if _min(hemi) < 0:
             flip = hemi < 0
             lb[flip] = -lb[flip]
         out = np.concatenate([w_new, body, _IDROW, lb]).take(self.iout, 0)
@@ -629,9 +633,9 @@ class _FastPlan:
             ws.append(w)
             ls.append(loc)
             bs.append(bd)
-            poses.append(SolvedPose(local[total + lo:total + hi], world[total + lo:total + hi],
-                                    trans[a_count + k], solved[lo:hi], world[t2 + a_count + k],
-                                    timestamps[k]))
+            poses.append(SolvedPose.of_arrays(local[total + lo:total + hi], world[total + lo:total + hi],
+                                              trans[a_count + k], solved[lo:hi], world[t2 + a_count + k],
+                                              float(timestamps[k])))
         self._last = (ws, ls, bs, world[:total], world[t2:t2 + a_count], w_new, lb)
         return poses
 

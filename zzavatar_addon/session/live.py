@@ -26,6 +26,7 @@ class DrivenAvatar:
         self.sample = None
         self.history = deque(maxlen=90)   # recent raw samples, for calibration
         self.applied = 0
+        self.fresh = False                # a pose solved this tick, not yet applied
 
 
 class SessionStats:
@@ -96,60 +97,75 @@ class LiveSession:
 
     def tick(self):
         """Drain, record, filter, solve and apply once; returns the number of poses applied."""
-        start = self.clock()
+        clock = self.clock
+        start = clock()
         samples = self.source.refresh()
-        self.stats.ticks += 1
-        self.stats.samples += len(samples)
-        if self.recorder is not None:
-            for s in samples:
-                self.recorder.append(s)
-            self.stats.recorded += len(samples)
+        stats = self.stats
+        stats.ticks += 1
         applied = 0
         if samples:
-            # Avatars following the same user step together (their solves in one vectorised
-            # call); each avatar's pipeline sees its user's samples in order, as alone.
-            first = None
-            groups = {}
-            for avatar in self.avatars:
-                uid = avatar.user_id
-                if uid is None:
-                    if first is None:
-                        users = self.source.users()
-                        first = (users[0] if users else None,)
-                    uid = first[0]
-                groups.setdefault(uid, []).append(avatar)
-            fresh = set()
-            for uid, group in groups.items():
+            stats.samples += len(samples)
+            if self.recorder is not None:
+                for s in samples:
+                    self.recorder.append(s)
+                stats.recorded += len(samples)
+            for uid, group in self._groups().items():
                 mine = [s for s in samples if s.user_id == uid]
-                if not mine:
-                    continue
-                pipelines = [a.pipeline for a in group]
-                together = (len(group) > 1 and len(set(map(id, pipelines))) == len(group)
-                            and all(isinstance(p, MotionPipeline) for p in pipelines))
-                for s in mine:
-                    poses = (step_many(pipelines, s) if together
-                             else [p.step(s) for p in pipelines])
-                    for avatar, pose in zip(group, poses):
-                        avatar.history.append(s)
-                        avatar.pose = pose
-                for avatar in group:
-                    avatar.sample = mine[-1]
-                    fresh.add(id(avatar))
-            for avatar in self.avatars:
-                if id(avatar) in fresh:
-                    avatar.apply(avatar.pose)
-                    avatar.applied += 1
-                    applied += 1
-        done = self.clock()
+                if mine:
+                    self._step(group, mine)
+                    applied += len(group)
+            if applied:
+                for avatar in self.avatars:
+                    if avatar.fresh:
+                        avatar.fresh = False
+                        avatar.apply(avatar.pose)
+                        avatar.applied += 1
+        done = clock()
         if applied:
             arrived = getattr(self.source, "_arrived", {})
             for avatar in self.avatars:
                 if avatar.sample is not None and avatar.sample.user_id in arrived:
-                    self.stats.latencies.append(max(0.0, done - arrived[avatar.sample.user_id]))
-            self.stats.applied += applied
-            self.stats.tick_times.append(done)
-        self.stats.work.append(done - start)
+                    stats.latencies.append(max(0.0, done - arrived[avatar.sample.user_id]))
+            stats.applied += applied
+            stats.tick_times.append(done)
+        stats.work.append(done - start)
         return applied
+
+    def _groups(self):
+        """The avatars by the user they follow now (None: the first user the source saw)."""
+        groups = {}
+        first = ()
+        for avatar in self.avatars:
+            uid = avatar.user_id
+            if uid is None:
+                if first == ():
+                    users = self.source.users()
+                    first = users[0] if users else None
+                uid = first
+            group = groups.get(uid)
+            if group is None:
+                groups[uid] = [avatar]
+            else:
+                group.append(avatar)
+        return groups
+
+    @staticmethod
+    def _step(group, samples):
+        """Step the pipelines of avatars following one user through that user's samples in order.
+
+        Avatars following the same user step together (their shared work done once, their
+        solves in one vectorised call); each pipeline sees the samples as it would alone."""
+        pipelines = [a.pipeline for a in group]
+        together = (len(group) > 1 and len(set(map(id, pipelines))) == len(group)
+                    and all(type(p) is MotionPipeline for p in pipelines))
+        for s in samples:
+            poses = step_many(pipelines, s) if together else [p.step(s) for p in pipelines]
+            for avatar, pose in zip(group, poses):
+                avatar.history.append(s)
+                avatar.pose = pose
+        for avatar in group:
+            avatar.sample = samples[-1]
+            avatar.fresh = True
 
     def status(self):
         """One line for the panel and the command line."""

@@ -24,7 +24,8 @@ class SourceStats:
     def note_delivered(self, when, samples):
         self.delivered += len(samples)
         self._refreshes.append((when, len(samples)))
-        self._stamps.extend(s.timestamp for s in samples)
+        for s in samples:
+            self._stamps.append(s.timestamp)
 
     @property
     def fps(self):
@@ -139,18 +140,20 @@ class Recording:
         if self.positions.shape != (n, 25, 3) or self.states.shape != (n, 25):
             raise ZZError(f"recording arrays have shapes {self.positions.shape} and "
                           f"{self.states.shape}, expected ({n}, 25, 3) and ({n}, 25)")
+        if orientations is not None:
+            self.orientations = np.asarray(orientations, dtype=np.float64).reshape(n, 25, 4)
+        self.duration = float(self.timestamps[-1] - self.timestamps[0])
+        self.period = self.duration / (n - 1) if n > 1 else 1.0 / 30
+        self._times = self.timestamps.tolist()     # Python numbers for sample(), once
+        self._users = [int(u) for u in self.user_ids.tolist()]
 
     def __len__(self):
         return len(self.timestamps)
 
-    @property
-    def duration(self):
-        return float(self.timestamps[-1] - self.timestamps[0])
-
     def sample(self, i, time_offset=0.0):
         ori = None if self.orientations is None else self.orientations[i]
-        return PoseSample(self.timestamps[i] + time_offset, self.positions[i], self.states[i],
-                          ori, self.user_ids[i])
+        return PoseSample.of_arrays(self._times[i] + time_offset, self.positions[i], self.states[i],
+                                    ori, self._users[i])
 
 
 class FileSource(PoseSource):
@@ -233,8 +236,7 @@ class FileSource(PoseSource):
                            rec.timestamps[i] - rec.timestamps[0]) / self.speed
 
     def _period(self):
-        rec = self.recording
-        return rec.duration / (len(rec) - 1) if len(rec) > 1 else 1.0 / 30
+        return self.recording.period
 
     def _take_next(self):
         """The next sample, advancing laps when looping; None at the end."""
