@@ -40,3 +40,33 @@ def test_avatars_of_one_user_together_match_each_alone():
             assert np.abs(a.local - b.local).max() < 1e-12
             assert np.abs(a.world - b.world).max() < 1e-12
             assert np.abs(a.translation - b.translation).max() < 1e-12
+
+
+def test_status_and_counts_say_when_the_user_turns_away():
+    from zzavatar_addon.motion import quaternions as qt
+    from zzavatar_addon.sources.base import FileSource, Recording
+
+    tpl = template().positions
+    angles = np.radians(np.r_[np.arange(0, 181, 5), np.arange(180, -1, -5)])
+    bodies = np.array([qt.rotate(qt.from_axis_angle(np.array([0.0, 1.0, 0.0]), -a), tpl) for a in angles])
+
+    class Turning(FileSource):
+        kind = "turning"
+
+        def load(self):
+            return Recording(np.arange(len(bodies)) / 30, bodies, np.full((len(bodies), 25), 2))
+
+    source = Turning(speed=None, threaded=False)
+    session = LiveSession(source, clock=source.clock)
+    session.add_avatar(DrivenAvatar("a", MotionPipeline.for_skeleton(template()), lambda pose: None))
+    session.start()
+    lines = []
+    for _ in bodies:
+        session.tick()
+        lines.append(session.status())
+    (name, detector), = session.facing()
+    assert name == "a" and detector.seen == len(bodies)
+    # away beyond 110 degrees, back within 70: the samples from 115 out to 180 and back to 75
+    assert detector.away == len([a for a in np.degrees(angles[:37]) if a > 110]) + \
+        len([a for a in np.degrees(angles[37:]) if a >= 70])
+    assert "facing the sensor" in lines[0] and "turned away" in lines[36] and "facing the sensor" in lines[-1]

@@ -52,6 +52,9 @@ class ZZAVATAR_PT_main(_Panel, bpy.types.Panel):
             source = rt.session.source
             box.label(text=f"{source.kind}: {source.status}",
                       icon="CHECKMARK" if source.is_tracking(None) else "ERROR")
+            for name, detector in rt.session.facing():
+                box.label(text=f"{name}: {detector.describe()}",
+                          icon="USER" if detector.facing_sensor else "LOOP_BACK")
             box.label(text=f"{s.fps:.0f} fps, latency {s.latency_ms:.1f} ms")
             box.label(text=f"samples {s.samples}, dropped {source.stats.dropped}, work {s.work_ms:.2f} ms")
             if rt.session.recorder is not None:

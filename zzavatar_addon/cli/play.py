@@ -198,7 +198,8 @@ def statistics(session, work):
     rate = s.applied / work if work > 0 else 0.0
     return (f"session: {s.ticks} ticks, {s.samples} samples, {s.applied} poses applied, "
             f"{s.recorded} recorded, work {rate:.0f} poses/s ({1000 * work / max(s.ticks, 1):.2f} ms/tick), "
-            f"latency {s.latency_ms:.2f} ms, dropped {session.source.stats.dropped}")
+            f"latency {s.latency_ms:.2f} ms, dropped {session.source.stats.dropped}"
+            + "".join(f"; {name}: turned away in {d.away} of {d.seen} samples" for name, d in session.facing()[:1]))
 
 
 def render_preview(bpy, context, path, objects, armature, action=None, frames=48):

@@ -86,6 +86,13 @@ class FacingDetector:
         self.facing_sensor = True
         self.yaw = 0.0
         self.relabelled = False
+        self.seen = 0       # samples whose yaw could be measured
+        self.away = 0       # of which with the user turned away
+
+    def describe(self):
+        """One phrase for the UI: facing the sensor or turned away, with the yaw."""
+        state = "facing the sensor" if self.facing_sensor else "turned away"
+        return f"{state}, yaw {math.degrees(self.yaw):+.0f} deg" + (", left/right relabelled" if self.relabelled else "")
 
     def update(self, sample):
         """Update from a sample; returns True while the user faces the sensor."""
@@ -104,6 +111,9 @@ class FacingDetector:
             self.facing_sensor = False
         elif not self.facing_sensor and abs(yaw) < self.back_threshold:
             self.facing_sensor = True
+        self.seen += 1
+        if not self.facing_sensor:
+            self.away += 1
         return self.facing_sensor
 
 

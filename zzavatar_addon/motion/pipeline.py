@@ -116,6 +116,7 @@ def _same_prepare(a, b):
 def _copy_prepare_state(a, b):
     """b's facing and position-filter state after a's prepare (what b's own would give)."""
     da, db = a.facing.detector, b.facing.detector
-    db.facing_sensor, db.yaw, db.relabelled = da.facing_sensor, da.yaw, da.relabelled
+    db.facing_sensor, db.yaw, db.relabelled, db.seen, db.away = (da.facing_sensor, da.yaw, da.relabelled,
+                                                                 da.seen, da.away)
     for x, y in zip(_position_stages(a), _position_stages(b)):
         y.x, y.dx, y.t, y.last_output, y._x_finite = x.x, x.dx, x.t, x.last_output, x._x_finite

@@ -167,9 +167,16 @@ class LiveSession:
             avatar.sample = samples[-1]
             avatar.fresh = True
 
+    def facing(self):
+        """Per avatar with a facing detector: (name, its FacingDetector)."""
+        return [(a.name, a.pipeline.facing.detector) for a in self.avatars
+                if getattr(getattr(a.pipeline, "facing", None), "detector", None) is not None]
+
     def status(self):
         """One line for the panel and the command line."""
         s = self.stats
         tracking = self.source.is_tracking(None)
-        return (f"{self.source.kind}: {self.source.status}, {'tracking' if tracking else 'no user'}, "
-                f"{s.fps:.0f} fps, latency {s.latency_ms:.1f} ms, dropped {self.source.stats.dropped}")
+        facing = self.facing()
+        return (f"{self.source.kind}: {self.source.status}, {'tracking' if tracking else 'no user'}"
+                + (f" ({facing[0][1].describe()})" if tracking and facing else "")
+                + f", {s.fps:.0f} fps, latency {s.latency_ms:.1f} ms, dropped {self.source.stats.dropped}")
