@@ -1,7 +1,8 @@
 """Benchmark the live session against Blender's depsgraph, its latency, and baking against the bundled BVH importer.
 
 Usage: python scripts/bench_session.py [--data DIR] [--ticks N] [--no-write]   (under the bpy module)
-Writes its section of docs/benchmarks.md between <!-- session:start --> and <!-- session:end -->.
+Writes its section of docs/benchmarks.md, one per Blender version (`make bench` runs it under each),
+between <!-- session X.Y:start --> and <!-- session X.Y:end -->.
 """
 
 import argparse
@@ -36,7 +37,8 @@ from zzavatar_addon.motion.pipeline import MotionPipeline  # noqa: E402
 from zzavatar_addon.session.live import DrivenAvatar, LiveSession  # noqa: E402
 from zzavatar_addon.sources.files import TakeSource  # noqa: E402
 
-START, END = "<!-- session:start -->", "<!-- session:end -->"
+BLENDER = f"{bpy.app.version[0]}.{bpy.app.version[1]}"
+START, END = f"<!-- session {BLENDER}:start -->", f"<!-- session {BLENDER}:end -->"
 SAMPLES = REPO / "sample_assets"
 TAKE = SAMPLES / "takes" / "sample_take.zztake"
 
@@ -305,7 +307,7 @@ def render(tick, lat, bake, bvh_name):
     rate_solve = bake["solve_bones"] * bake["solve_frames"] / bake["solve"]
     lines = [
         START,
-        "## Live session and baking",
+        f"## Live session and baking, Blender {BLENDER}",
         "",
         f"Written by `scripts/bench_session.py` (do not edit by hand). Blender {bpy.app.version_string} "
         f"(bpy module), Python {platform.python_version()}, numpy {np.__version__}, {os.cpu_count()} CPUs.",
