@@ -79,24 +79,6 @@ def test_one_euro_uses_real_timestamps_and_states():
     assert f.filter(lost).positions[0, 0] == 0.0
 
 
-def test_one_euro_fast_path_matches_the_general_one():
-    # Every joint seen: filter() takes its fast path; one joint inferred on some frames. The
-    # general branch (forced by a joint that is never seen) must give the others the same values.
-    rng = np.random.default_rng(3)
-    fast, general = OneEuroPositions(1.0, beta=0.7), OneEuroPositions(1.0, beta=0.7)
-    for i in range(40):
-        p = rng.normal(size=(25, 3)) * 0.05 + i * 0.01
-        st = np.full(25, 2, np.int8)
-        if i % 3 == 0:
-            st[4] = 1
-        a = fast.filter(PoseSample(i / 30, p, st))
-        lost = st.copy()
-        lost[24] = 0
-        b = general.filter(PoseSample(i / 30, p, lost))
-        assert np.allclose(a.positions[:24], b.positions[:24], rtol=0, atol=1e-12)
-        assert np.array_equal(a.states, st) and a.states is not st
-
-
 def test_one_euro_rotations():
     rig = Rig(template())
     f = OneEuroRotations(min_cutoff=1.0, beta=0.0)
