@@ -187,3 +187,53 @@ def test_solve_many_one_shared_sample_matches_one_by_one(monkeypatch):
         for a, b in zip(solve_many(many, [x, x]), [s.solve(x) for s in alone]):
             _same(a, b)
     assert (2, True) in calls
+
+
+def _take_samples():
+    from zzavatar_addon.takes.format import read_take
+    from ..conftest import SAMPLES
+    take = read_take(SAMPLES / "takes" / "sample_take.zztake")
+    return [PoseSample(t, p, s) for t, p, s in zip(take.timestamps, take.positions, take.states)]
+
+
+def test_frames_with_joints_not_seen_take_the_fast_path_holding_their_bones(monkeypatch):
+    """The sample take loses joints now and then (state 0): the bones those joints observe
+    keep their local rotation, in a fast plan of their own, the same as the general code."""
+    samples = _take_samples()
+    lost = [i for i, s in enumerate(samples) if (s.states == 0).any()]
+    assert len(lost) > 10
+    calls = _count_fast(monkeypatch)
+    fast, slow = DefaultSolver(template()), General(template())
+    pair, alone = [DefaultSolver(template()), DefaultSolver(template(), max_twist_step=0.2)], \
+        [General(template()), General(template(), max_twist_step=0.2)]
+    for i, s in enumerate(samples):
+        a = fast.solve(s)
+        _same(a, slow.solve(s))
+        for x, y in zip(solve_many(pair, [s, s]), [g.solve(s) for g in alone]):
+            _same(x, y)
+        if i in lost:
+            assert not a.solved.all()
+    held_runs = [ok for n, ok in calls[-2 * len(samples):]]
+    assert sum(held_runs) > 2 * len(samples) - 4      # all but the first frames (fresh bones)
+
+
+@pytest.mark.parametrize("source", ["template", "cmu_01_01.bvh", "pymo_walk.bvh"])
+def test_locals_compose_to_the_worlds(source):
+    """Locals (what the armature is given) reproduce the world rotations, on the fast and the
+    general code, also for root-level bones the source cannot observe (CMU's zero-length
+    LHipJoint, RHipJoint, LowerBack), with joints lost for a while."""
+    from zzavatar_addon.motion.pose import Rig
+    if source == "template":
+        sk = template()
+        frames = [s.positions for s in _take_samples()[:200]]
+    else:
+        bvh = read_bvh(shared("bvh", source))
+        sk, frames = skeleton_from_bvh(bvh), positions_from_bvh(bvh)[:300].copy()
+        frames[100:140, 5] = np.nan
+    rig = Rig(sk)
+    bones = rig.has_bone
+    for solver in (DefaultSolver(sk), General(sk)):
+        for p in frames:
+            pose = solver.solve_frame(p)
+            composed = rig.world_from_local(pose.local)
+            assert np.abs(np.abs(np.sum(composed[bones] * pose.world[bones], 1)) - 1).max() < 1e-9

@@ -132,6 +132,8 @@ class DefaultSolver:
         # Bones solved from observations, and the rest (held, follower or unobservable).
         self._bones = np.flatnonzero(obs.observable & ~obs.followers)
         self._fixed = np.flatnonzero(rig.has_bone & ~(obs.observable & ~obs.followers))
+        self._fixed_mask = np.zeros(rig.count, bool)
+        self._fixed_mask[self._fixed] = True
         nrm = np.linalg.norm(obs.rest_segments[self._bones], axis=1, keepdims=True)
         self._rest_dirs = obs.rest_segments[self._bones] / nrm
         self._pb = rig.parent_bone[self._bones]
@@ -181,45 +183,70 @@ class DefaultSolver:
 
     def solve(self, sample):
         """Solve one PoseSample (template joint order) -> SolvedPose."""
-        if self.template_order is not None and self._fast_ready(sample.positions, sample.states,
-                                                                 sample.orientations, True):
-            poses = self._plan(True, len(sample.positions)).solve([self], sample.positions,
-                                                                  (sample.timestamp,))
-            if poses is not None:
-                return poses[0]
+        if self.template_order is not None:
+            ready = self._fast_ready(sample.positions, sample.states, sample.orientations, True)
+            if ready is not False:
+                plan = self._plan(True, len(sample.positions), None if ready is True else ready)
+                poses = plan.solve([self], sample.positions, (sample.timestamp,))
+                if poses is not None:
+                    return poses[0]
         p, s, o = self._from_sample(sample)
         return self._solve_general(p, s, o, sample.timestamp)
 
     def solve_frame(self, positions, states=None, orientations=None, timestamp=0.0, body=None):
         """Solve one frame given in the skeleton's joint order -> SolvedPose."""
         positions = np.asarray(positions, dtype=np.float64)
-        if body is None and self._fast_ready(positions, states, orientations, False):
-            poses = self._plan(False, len(positions)).solve([self], positions, (timestamp,))
-            if poses is not None:
-                return poses[0]
+        if body is None:
+            ready = self._fast_ready(positions, states, orientations, False)
+            if ready is not False:
+                plan = self._plan(False, len(positions), None if ready is True else ready)
+                poses = plan.solve([self], positions, (timestamp,))
+                if poses is not None:
+                    return poses[0]
         return self._solve_general(positions, states, orientations, timestamp, body)
 
-    def _plan(self, template_rows, joints):
-        key = (template_rows, joints, self.max_twist_step, self.flip_guard)
+    def _plan(self, template_rows, joints, held=None):
+        key = (template_rows, joints, self.max_twist_step, self.flip_guard,
+               None if held is None else held.tobytes())
         plan = self._plans.get(key)
         if plan is None:
+            if len(self._plans) > 16:
+                self._plans.clear()
             rows = self.template_order if template_rows else np.arange(self.rig.count)
-            plan = self._plans[key] = _FastPlan([self], [rows], joints)
+            plan = self._plans[key] = _FastPlan([self], [rows], joints, None if held is None else [held])
         return plan
 
     def _fast_ready(self, positions, states, orientations, template_rows):
-        """Whether this frame may take the fast path (every joint used seen, no fresh bone,
-        no joint orientations to use); a joint seen for the first time is registered here
-        as the general code would."""
+        """Whether this frame may take the fast path: True when every joint used is seen,
+        else the bones to hold (see `_held`), or False (no fresh bone and no joint
+        orientations to use are needed too); a joint seen for the first time is registered
+        here as the general code would."""
         if self.auto_present and not self._seen_all:
             self._see(positions, states, self.template_order if template_rows else None)
         if (self._has_fresh or not self._fast_capable
                 or (orientations is not None and self.rest_orientations is not None)):
             return False
         need = self._need_t if template_rows else self._need
-        if not np.isfinite(positions.take(need, 0)).all():
-            return False
-        return states is None or bool((np.asarray(states).take(need) >= self.min_state).all())
+        if (np.isfinite(positions.take(need, 0)).all()
+                and (states is None or bool((np.asarray(states).take(need) >= self.min_state).all()))):
+            return True
+        held = self._held(positions, states, self.template_order if template_rows else None)
+        return False if held is None else held
+
+    def _held(self, positions, states, rows=None):
+        """Per bone of _bones: True where its joints are not seen this frame (the bone keeps
+        its local rotation, as in the general code); None when the frame needs the general
+        code all the same (a body point or the root not seen, or no bone seen at all)."""
+        if rows is not None:
+            positions = positions.take(rows, 0)
+            states = None if states is None else np.asarray(states).take(rows)
+        valid = np.isfinite(positions).all(-1)
+        if states is not None:
+            valid &= np.asarray(states) >= self.min_state
+        if not (valid[self._body_idx].all() and valid[self.rig.root]):
+            return None
+        held = ~(valid[self._ia] & valid[self._id])
+        return None if held.all() else held
 
     def _see(self, positions, states, order):
         if order is not None:
@@ -314,7 +341,9 @@ class DefaultSolver:
                 ids = lv[unsolved[lv]]
                 if ids.size:
                     pbs = rig.parent_bone[ids]
-                    par = np.where((pbs >= 0)[:, None], world[np.maximum(pbs, 0)], body)
+                    # root-level: a fixed bone follows the body, a held one keeps its world
+                    top = np.where(self._fixed_mask[ids][:, None], body, qt.IDENTITY)
+                    par = np.where((pbs >= 0)[:, None], world[np.maximum(pbs, 0)], top)
                     world[ids] = qt.mul(par, local[ids])
         # Locals of solved bones (root-level bones: relative to the armature).
         if everything:
@@ -326,8 +355,9 @@ class DefaultSolver:
             pbs = rig.parent_bone[sb]
             par = np.where((pbs >= 0)[:, None], world[np.maximum(pbs, 0)], qt.IDENTITY)
             local[sb] = qt.mul(qt.conj(par), world[sb])
-            inner_root = rig.has_bone & (rig.parent_bone < 0) & ~solved
-            local[inner_root] = world[inner_root]
+        # Root-level bones not solved now: their local is their world (relative to the armature).
+        inner_root = rig.has_bone & (rig.parent_bone < 0) & ~solved
+        local[inner_root] = world[inner_root]
         local = qt.hemisphere_align(local, self.local)
 
         root = rig.root
@@ -433,29 +463,39 @@ else:
 class _FastPlan:
     """Constants for solving the frames of some solvers in one go (see above)."""
 
-    def __init__(self, solvers, rows, row_count=None):
+    def __init__(self, solvers, rows, row_count=None, held=None):
         # rows[a]: for solver a, the input row of each of its joints in the stacked positions
-        # (row_count rows in all).
+        # (row_count rows in all). held[a]: None, or a bool per bone of solver a's _bones,
+        # True for those whose joints are not seen this frame (they keep their local).
         a_count = len(solvers)
         total = sum(s.rig.count for s in solvers)
-        nb = sum(len(s._bones) for s in solvers)
+        held = [np.zeros(len(s._bones), bool) if held is None or held[a] is None else np.asarray(held[a], bool)
+                for a, s in enumerate(solvers)]
+        nb = sum(int((~h).sum()) for h in held)
+        nh = sum(int(h.sum()) for h in held)
         row_count = int(max(int(r.max()) for r in rows) + 1) if row_count is None else row_count
-        self.count, self.total, self.nb = a_count, total, nb
-        bodyrow = lambda a: nb + a          # noqa: E731 - rows of the gathered [bones, bodies, identity]
+        self.count, self.total, self.nb, self.nh = a_count, total, nb, nh
+        bodyrow = lambda a: nb + a          # noqa: E731 - rows of the gathered [bones, bodies, identity, held]
         ident = nb + a_count
-        # Per joint (stacked over solvers): its world's row in [new bone worlds, bodies, identity].
+        hbase = ident + 1                   # the held bones' new worlds follow the identity row
+        width = hbase + nh                  # the world source; then the solved bones' locals, the held ones'
+        # Per joint (stacked over solvers): its world's row in [new bone worlds, bodies, identity, held].
         iw = np.empty(total, np.int64)
         bones_g, dirs, mts, fg, solved, need, need_min = [], [], [], [], [], [], []
         ip_g, ipr = [], []                  # parents: for the locals (new worlds), for the reference
-        root_rows, rest_root, il = [], [], np.full(total, nb, np.int64)
+        root_rows, rest_root, il = [], [], np.full(total, ident, np.int64)
+        held_state, held_parent, held_level = [], [], []
         g = np.zeros((3 * row_count, 16 * a_count))        # Horn's matrices from the flat positions
         dmat = np.zeros((nb, row_count))                   # the segments from the positions
-        oj = ob = 0
+        oj = ob = oh = 0
         self.spans = []
-        for a, (s, r) in enumerate(zip(solvers, rows)):
+        for a, (s, r, hm) in enumerate(zip(solvers, rows, held)):
             rig = s.rig
-            b = s._bones
+            keep = ~hm
+            b = s._bones[keep]
+            hb = s._bones[hm]
             k_of = {int(j): ob + k for k, j in enumerate(b)}
+            h_of = {int(j): oh + k for k, j in enumerate(hb)}
             isfixed = np.zeros(rig.count, bool)
             isfixed[s._fixed] = True
 
@@ -471,13 +511,35 @@ class _FastPlan:
                     return bodyrow(a)
                 if isfixed[j]:
                     return world_row(src(j))
-                return k_of[j] if j in k_of else ident
+                if j in k_of:
+                    return k_of[j]
+                return hbase + h_of[j] if j in h_of else ident
 
             for j in range(rig.count):
                 iw[oj + j] = world_row(j)
             for k, j in enumerate(b):
-                il[oj + j] = ob + k
-            for j, p, top in zip(b, s._pb_safe, s._pb_root):
+                il[oj + j] = width + ob + k
+            for j in s._fixed:
+                if rig.parent_bone[j] < 0:          # root-level: its local is its world
+                    il[oj + j] = iw[oj + j]
+            # held bones: world = (parent's new world) * (local kept), parents' levels first
+            level = {}
+
+            def depth(j):
+                if j not in level:
+                    p = rig.parent_bone[j]
+                    row = ident if p < 0 else iw[oj + p]
+                    level[j] = depth(int(hb[row - hbase - oh])) + 1 if row >= hbase else 0
+                return level[j]
+
+            for k, j in enumerate(hb):
+                j = int(j)
+                p = rig.parent_bone[j]
+                il[oj + j] = width + nb + oh + k
+                held_state.append(oj + j)
+                held_parent.append(ident if p < 0 else iw[oj + p])     # root-level: relative to the armature
+                held_level.append(depth(j))
+            for j, p, top in zip(b, s._pb_safe[keep], s._pb_root[keep]):
                 ip_g.append(ident if top else iw[oj + p])
                 # the reference: the parent's transported rotation, the body, or a held world
                 if top or p == rig.root:
@@ -487,24 +549,30 @@ class _FastPlan:
                 else:
                     ipr.append(nb + a_count + oj + int(p))
             bones_g.append(b + oj)
-            dirs.append(s._rest_dirs)
+            dirs.append(s._rest_dirs[keep])
             mts.append(np.full(len(b), s.max_twist_step))
             fg.append(np.full(len(b), s.flip_guard))
-            solved.append(s._solved_all)
+            sol = s._solved_all.copy()
+            sol[hb] = False
+            solved.append(sol)
             # Horn's matrix (flattened) from the body points, then the segments.
             gb = np.einsum("ak,abm->kbm", s._body_r0t, _HORN3).reshape(-1, 3, 16)
             for m, row in enumerate(r[s._body_idx]):
                 g[3 * row:3 * row + 3, 16 * a:16 * a + 16] += gb[m]
+            ia, id_ = s._ia[keep], s._id[keep]
             for k in range(len(b)):
-                dmat[ob + k, r[s._id[k]]] += 1.0
-                dmat[ob + k, r[s._ia[k]]] -= 1.0
+                dmat[ob + k, r[id_[k]]] += 1.0
+                dmat[ob + k, r[ia[k]]] -= 1.0
             root_rows.append(r[rig.root])
             rest_root.append(rig.rest[rig.root])
-            need.append(r[s._need])
-            need_min.append(np.full(len(s._need), s.min_state))
+            mine = s._need if not hm.any() else np.unique(
+                np.concatenate([ia, id_, rig.body_points, [rig.root]])).astype(np.int64)
+            need.append(r[mine])
+            need_min.append(np.full(len(mine), s.min_state))
             self.spans.append((oj, oj + rig.count))
             oj += rig.count
             ob += len(b)
+            oh += len(hb)
         cat = np.concatenate
         self.g, self.dmat = g, dmat
         self.bones = cat(bones_g)
@@ -519,11 +587,14 @@ class _FastPlan:
         self.ref_held = bool((self.ipr >= nb + a_count).any())     # some reference is a held world
         self._sign_rows = {}        # body sign patterns -> (count, 1) arrays
         self.ip = np.array(ip_g, np.int64)
+        # the held bones level by level: (their rows among the held, parents' world rows, state rows)
+        hs, hp, hl = np.array(held_state, np.int64), np.array(held_parent, np.int64), np.array(held_level)
+        self.held_state = hs
+        self.held_levels = [(np.flatnonzero(hl == v), hp[hl == v]) for v in range(int(hl.max()) + 1)] if nh else []
         # world: [state, pose copy, state bodies, pose bodies]; local: [state, pose copy]
         bodies = nb + np.arange(a_count)
-        # one gather from [new worlds, bodies, identity, locals]: worlds (state, pose copy),
-        # bodies (state, pose copy), locals (state, pose copy)
-        il = np.where(il == nb, ident, il + ident + 1)
+        # one gather from [new worlds, bodies, identity, held worlds, solved locals, held locals]:
+        # worlds (state, pose copy), bodies (state, pose copy), locals (state, pose copy)
         self.iout = cat([iw, iw, bodies, bodies, il, il])
         self.lo_local = 2 * total + 2 * a_count
         self.root_rows = np.array(root_rows + root_rows)
@@ -544,12 +615,18 @@ class _FastPlan:
         self.need_all = (len(set(self.need.tolist())) == row_count
                          and len(set(self.need_min.tolist())) == 1)
         self.min_state = int(self.need_min[0]) if len(self.need_min) else 0
+        # rows no solver reads may hold anything (NaN for a joint not seen): zeroed first
+        used = np.zeros(row_count, bool)
+        used[self.need] = True
+        self.unused = None if used.all() else ~used[:, None]
         self._last = None       # the arrays handed to the solvers last time (views into these)
 
     def solve(self, solvers, positions, timestamps):
         """positions: (rows, 3) stacked inputs; returns the SolvedPoses, or None when a
         frame needs the general code (nothing is changed then)."""
         a_count, total, nb = self.count, self.total, self.nb
+        if self.unused is not None:
+            positions = np.where(self.unused, 0.0, positions)
         vals, vecs = _eigh(positions.reshape(-1).dot(self.g).reshape(a_count, 4, 4))
         last = self._last
         if last is not None:
@@ -558,7 +635,7 @@ class _FastPlan:
                     last = None     # some state replaced since (general code, reset)
                     break
         if last is not None:
-            world_prev, body_prev, prev, lb_prev = last[3:]
+            world_prev, body_prev, prev, lb_prev, local_prev = last[3:]
         else:
             if a_count == 1:
                 world_prev, local_prev, body_prev = solvers[0].world, solvers[0].local, solvers[0].body[None]
@@ -612,13 +689,23 @@ class _FastPlan:
         cs = np.cos(half[:, None] - _OFF2)
         w_new = _vdot(k2.transpose(0, 2, 1), cs[:, None, :])
 
-        par = np.concatenate([w_new, body, _IDROW]).take(self.ip, 0)
+        if self.nh:
+            # held bones: their kept local under their parent's new world, parents first
+            lh = local_prev.take(self.held_state, 0)
+            worlds = np.concatenate([w_new, body, _IDROW, lh])
+            base = nb + a_count + 1
+            for rows, parents in self.held_levels:
+                parent = worlds.take(parents, 0)
+                worlds[base + rows] = _matvec(parent.dot(_TL).reshape(len(rows), 4, 4), lh[rows])
+        else:
+            worlds = np.concatenate([w_new, body, _IDROW])
+        par = worlds.take(self.ip, 0)
         lb = _matvec(par.dot(_TLC).reshape(nb, 4, 4), w_new)
-        hemi = _vdot(lb, lb_prev)           # the other locals are the identity
+        hemi = _vdot(lb, lb_prev)           # the other locals are the identity (or kept)
         if _min(hemi) < 0:
             flip = hemi < 0
             lb[flip] = -lb[flip]
-        out = np.concatenate([w_new, body, _IDROW, lb]).take(self.iout, 0)
+        out = np.concatenate([worlds, lb, lh] if self.nh else [worlds, lb]).take(self.iout, 0)
         world, local = out[:self.lo_local], out[self.lo_local:]
         trans = positions.take(self.root_rows, 0) - self.rest_root
         solved = self.solved.copy()
@@ -636,7 +723,7 @@ class _FastPlan:
             poses.append(SolvedPose.of_arrays(local[total + lo:total + hi], world[total + lo:total + hi],
                                               trans[a_count + k], solved[lo:hi], world[t2 + a_count + k],
                                               float(timestamps[k])))
-        self._last = (ws, ls, bs, world[:total], world[t2:t2 + a_count], w_new, lb)
+        self._last = (ws, ls, bs, world[:total], world[t2:t2 + a_count], w_new, lb, local[:total])
         return poses
 
 
@@ -683,4 +770,19 @@ def solve_many(solvers, samples):
                     poses = plan.solve(solvers, positions, [x.timestamp for x in samples])
                     if poses is not None:
                         return poses
+                else:
+                    # some joints not seen: the bones they observe are held, in a plan of their own
+                    joints = len(first.positions)
+                    rows = [s.template_order + (0 if shared else k * joints) for k, s in enumerate(solvers)]
+                    held = [s._held(positions, states, r) for s, r in zip(solvers, rows)]
+                    if all(h is not None for h in held):
+                        key = (*key, *(h.tobytes() for h in held))
+                        plan = cache.get(key)
+                        if plan is None:
+                            if len(cache) > 16:
+                                cache.clear()
+                            plan = cache[key] = _FastPlan(solvers, rows, joints if shared else joints * count, held)
+                        poses = plan.solve(solvers, positions, [x.timestamp for x in samples])
+                        if poses is not None:
+                            return poses
     return [s.solve(x) for s, x in zip(solvers, samples)]
