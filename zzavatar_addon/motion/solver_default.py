@@ -392,9 +392,12 @@ class DefaultSolver:
 # `_FastPlan`: the general code's result, with the per-skeleton constants computed once and
 # the bones of several solvers (avatars following the same user) concatenated so that
 # numpy's per-call overhead is paid once per frame rather than once per avatar. Results
-# agree with the general code to rounding (about 1e-15); any frame outside the fast path's
-# conditions (a joint not seen, a degenerate body frame, a bone folded straight back, a
-# fresh bone, joint orientations) goes through the general code.
+# agree with the general code to rounding (about 1e-15). A frame where some joints are not
+# seen gets a plan of its own (cached per pattern) in which the bones they observe keep
+# their local rotation under their parent's new world, as in the general code; any frame
+# outside the fast path's conditions (a body point or the root not seen, a degenerate body
+# frame, a bone folded straight back, a fresh bone, joint orientations) goes through the
+# general code.
 #
 # The arithmetic is the general code's, rewritten in fewer (larger) numpy calls:
 # * one matrix product gives Horn's matrices (linear in the body points: the rest points
