@@ -286,3 +286,33 @@ def test_pose_bone_values_is_driver_basis_per_pose():
     assert np.abs(q - np.array([w[0] for w in want])).max() < 1e-12
     assert np.abs(loc - np.array([w[1] for w in want])).max() < 1e-12
     assert np.allclose(fresh.origin, driver.origin)
+
+
+def _turning_take(path, relabel):
+    """The template turning round to its back and round again, 2.5 m from the sensor; with
+    relabel, beyond 100 degrees left and right swapped as a Kinect reports a back-turned body."""
+    from zzavatar_addon.core.skeleton import template
+    from zzavatar_addon.motion.facing import SWAP
+    from zzavatar_addon.motion.sample import PoseSample
+    from zzavatar_addon.takes.format import TakeWriter
+    tpl = template().positions
+    writer = TakeWriter(path, "kinect_v2")
+    for t, k in enumerate(list(range(0, 181, 5)) + list(range(180, -1, -5))):
+        body = qt.rotate(qt.from_axis_angle(np.array([0, 1.0, 0]), np.radians(-k)), tpl) + [0, 0, 2.5]
+        writer.append(PoseSample(t / 30, body[SWAP] if relabel and k > 100 else body))
+    writer.close()
+    return read_take(path)
+
+
+@pytest.mark.parametrize("facing", ["follow", "mirror"])
+def test_a_user_turning_their_back_is_baked_as_turned_on_both_paths(facing, tmp_path):
+    """The take's left and right labels are swapped back while the user's back is turned: the
+    bake equals that of the same turn labelled truly, per sample and over the whole take."""
+    from zzavatar_addon.blender.bake import solve_take
+    armature = _avatar()
+    reported = _turning_take(tmp_path / "reported.zztake", relabel=True)
+    true = _turning_take(tmp_path / "true.zztake", relabel=False)
+    _, want, _, _ = solve_take(armature, true, facing=facing)
+    for per_sample in (True, False):
+        _, got, _, _ = solve_take(armature, reported, facing=facing, per_sample=per_sample)
+        assert np.abs(np.abs(np.sum(got * want, -1)) - 1).max() < 1e-9

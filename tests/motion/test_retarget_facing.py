@@ -3,7 +3,7 @@ import pytest
 
 from zzavatar_addon.core.skeleton import INDEX, JOINTS, Skeleton, template
 from zzavatar_addon.motion import quaternions as qt
-from zzavatar_addon.motion.facing import FacingDetector, FacingMode, facing_yaw, mirror_sample
+from zzavatar_addon.motion.facing import SWAP, FacingDetector, FacingMode, facing_yaw, mirror_sample
 from zzavatar_addon.motion.filter_chain import FilterChain
 from zzavatar_addon.motion.kinect_csv import read_kinect_csv
 from zzavatar_addon.motion.one_euro import OneEuroPositions, OneEuroRotations
@@ -180,6 +180,30 @@ def test_kinect_relabelling_when_turned_away_is_detected():
         swapped = mirror_sample(PoseSample(k, body)).positions * [-1, 1, 1]
         det.update(PoseSample(k, swapped))
     assert det.relabelled and not det.facing_sensor
+
+
+def _kinect_turn(step=10):
+    """The template turning round to its back and round again, as a Kinect reports it:
+    beyond 100 degrees it labels the back-turned body as if it faced the sensor (left and
+    right swapped). Returns (the true bodies, the reported samples)."""
+    tpl = template()
+    angles = list(range(0, 181, step)) + list(range(180, -1, -step))
+    bodies, reported = [], []
+    for t, k in enumerate(angles):
+        body = qt.rotate(qt.from_axis_angle(Y, np.radians(-k)), tpl.positions)
+        bodies.append(body)
+        reported.append(PoseSample(t / 30, body[SWAP] if k > 100 else body))
+    return bodies, reported
+
+
+def test_facing_mode_swaps_the_labels_back_while_the_user_turns_their_back():
+    bodies, reported = _kinect_turn()
+    follow, mirror = FacingMode("follow"), FacingMode("mirror")
+    for body, x in zip(bodies, reported):
+        out = follow.apply(x)
+        assert np.allclose(out.positions, body)            # the avatar turns its back too
+        assert np.allclose(mirror.apply(x).positions, mirror_sample(PoseSample(0, body)).positions)
+    assert follow.detector.away > 0 and not follow.detector.relabelled
 
 
 def test_pipeline_live_switching_on_real_recording():

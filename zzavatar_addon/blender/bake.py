@@ -159,19 +159,39 @@ def _mirror_arrays(positions, states, orientations):
     return p, states[:, SWAP].copy(), o
 
 
+def _relabel_arrays(detector, times, positions, states, orientations, uid):
+    """facing.relabel_sample on the rows the detector, fed every sample in order, finds relabelled."""
+    from ..motion.facing import SWAP
+    flags = np.zeros(len(times), bool)
+    for i in range(len(times)):
+        detector.update(PoseSample.of_arrays(float(times[i]), positions[i], states[i], None, uid))
+        flags[i] = detector.relabelled
+    if not flags.any():
+        return positions, states, orientations
+    positions, states = positions.copy(), states.copy()
+    positions[flags] = positions[flags][:, SWAP]
+    states[flags] = states[flags][:, SWAP]
+    if orientations is not None:
+        orientations = orientations.copy()
+        orientations[flags] = np.nan
+    return positions, states, orientations
+
+
 def _solve_arrays(pipeline, motion, user_id, zero_phase, report):
     """Times (N,), local rotations (N, J, 4) and translations (N, 3) of the take through the
     pipeline, by the solver's solve_arrays over the whole take (see _array_ready).
 
-    The same as stepping the pipeline per sample: the facing mode is applied to the arrays
-    (its detector only reports facing to the UI and does not change the pose), position
-    filters run per sample (live, or both ways for zero phase) when there are any."""
+    The same as stepping the pipeline per sample: the facing detector runs over the samples
+    in order and the rows it finds relabelled get their labels swapped back, the facing mode
+    is applied to the arrays, position filters run per sample (live, or both ways for zero
+    phase) when there are any."""
     idx, uid = _user_rows(motion, user_id)
     times = np.asarray(motion.timestamps, dtype=np.float64)[idx]
     positions = np.asarray(motion.positions, dtype=np.float64)[idx].reshape(len(idx), -1, 3)
     states = np.asarray(motion.states)[idx].astype(np.int8)
     ori = getattr(motion, "orientations", None)
     ori = None if ori is None else np.asarray(ori, dtype=np.float64)[idx].reshape(len(idx), -1, 4)
+    positions, states, ori = _relabel_arrays(pipeline.facing.detector, times, positions, states, ori, uid)
     if pipeline.facing.mode == "mirror":
         positions, states, ori = _mirror_arrays(positions, states, ori)
     stages = [f for _, f in pipeline.filters.stages if f.kind == "position"]

@@ -8,6 +8,8 @@ detector uses hysteresis (turned away beyond ``away`` rad, facing again within
 turned is often reported front-facing with left and right swapped; the detector then
 sees a sudden yaw jump of about pi while the user was beyond 60 degrees of turn, and keeps
 its state "away" (``relabelled`` is then True) until the yaw comes back through the side.
+While relabelled, ``FacingMode`` swaps the labels back (``relabel_sample``), so the avatar
+turns its back too instead of snapping round to face the sensor with its limbs crossed.
 
 Modes (``FacingMode``): ``follow`` leaves the sample as it is (the avatar turns with the
 user); ``mirror`` reflects x and swaps left and right joints, so the avatar faces the user
@@ -117,6 +119,14 @@ class FacingDetector:
         return self.facing_sensor
 
 
+def relabel_sample(sample):
+    """The sample with left and right joints' labels swapped back (positions kept): what the
+    sensor called the left hand of a user with their back turned is their right. Joint
+    orientations become NaN (unknown): the sensor fitted them to a body facing it."""
+    o = None if sample.orientations is None else np.full_like(sample.orientations, np.nan)
+    return sample.copy(positions=sample.positions[SWAP].copy(), states=sample.states[SWAP].copy(), orientations=o)
+
+
 def mirror_sample(sample):
     """The sample reflected through the sensor's x = 0 plane, left and right swapped."""
     p = sample.positions[SWAP].copy()
@@ -144,4 +154,6 @@ class FacingMode:
 
     def apply(self, sample):
         self.detector.update(sample)
+        if self.detector.relabelled:
+            sample = relabel_sample(sample)
         return mirror_sample(sample) if self.mode == "mirror" else sample
