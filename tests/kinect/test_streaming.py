@@ -1,6 +1,7 @@
 """End to end through pyusb and the emulator: gap-free streams, exact fault accounting."""
 
 import time
+import zlib
 
 import numpy as np
 import pytest
@@ -47,8 +48,17 @@ def test_900_frames_none_lost_bit_exact(emulated, scene):
     k, b = emulated(scene, rate=1.0)
     k.wire.limit = 64
     mismatches = []
+    verified = {}       # (stream, scene frame) -> crc32 of raw bytes already decoded and compared
 
     def check(stream, idx, raw):
+        # Decode and compare each of the scene's frames once; its later repeats by checksum,
+        # so the checks do not hold up the thread that resubmits the transfers.
+        key, crc = (stream, scene.key(idx)), zlib.crc32(raw)
+        if key in verified:
+            if verified[key] != crc:
+                mismatches.append((stream, idx))
+            return
+        verified[key] = crc
         if stream == "depth":
             if not np.array_equal(unpack_11bit(raw), scene.depth(idx)):
                 mismatches.append((stream, idx))

@@ -10,7 +10,10 @@ from .protocol import CameraProtocol
 from .stream import depth_assembler, video_assembler
 from .usberrors import KERNEL_DRIVER_HELP, KinectBusy, KinectLost, usb_call
 
-NUM_XFERS = 16       # libfreenect's Linux values: 16 transfers of 16 packets in flight
+# Transfers of 16 packets in flight per stream: twice libfreenect's Linux 16, because a
+# Python reader can be held up for tens of milliseconds (the GIL, a busy Blender), and a
+# packet that finds no transfer queued is gone: 32 x 16 packets hold 70 ms of depth, 105 of video.
+NUM_XFERS = 32
 PKTS_PER_XFER = 16
 
 
