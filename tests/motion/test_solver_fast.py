@@ -213,8 +213,13 @@ def test_frames_with_joints_not_seen_take_the_fast_path_holding_their_bones(monk
             _same(x, y)
         if i in lost:
             assert not a.solved.all()
-    held_runs = [ok for n, ok in calls[-2 * len(samples):]]
-    assert sum(held_runs) > 2 * len(samples) - 4      # all but the first frames (fresh bones)
+    # Every frame takes the fast path but the first ones (fresh bones) and the first frame of
+    # each new pattern of joints not seen (its plan is built when the pattern repeats).
+    patterns = [tuple(np.flatnonzero(s.states == 0)) for s in samples]
+    starts = sum(1 for i in range(1, len(samples)) if patterns[i] and patterns[i] != patterns[i - 1])
+    ran = [ok for n, ok in calls if ok]
+    assert len(ran) >= 2 * (len(samples) - starts - 2)
+    assert sum(1 for i in lost if patterns[i] == patterns[i - 1]) > 10
 
 
 @pytest.mark.parametrize("source", ["template", "cmu_01_01.bvh", "pymo_walk.bvh"])

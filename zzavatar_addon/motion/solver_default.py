@@ -144,6 +144,7 @@ class DefaultSolver:
         # Fast path (see _FastPlan): the joints a frame must see, and the constant results.
         self._version = next(_VERSIONS)
         self._plans = {}
+        self._pending_plan = None   # the last pattern of joints not seen without a plan yet
         self._solved_all = np.zeros(rig.count, bool)
         self._solved_all[self._bones] = True
         need = np.unique(np.concatenate([self._ia, self._id, rig.body_points, [rig.root]])).astype(np.int64)
@@ -185,8 +186,9 @@ class DefaultSolver:
         """Solve one PoseSample (template joint order) -> SolvedPose."""
         if self.template_order is not None:
             ready = self._fast_ready(sample.positions, sample.states, sample.orientations, True)
-            if ready is not False:
-                plan = self._plan(True, len(sample.positions), None if ready is True else ready)
+            plan = None if ready is False else self._plan(True, len(sample.positions),
+                                                          None if ready is True else ready)
+            if plan is not None:
                 poses = plan.solve([self], sample.positions, (sample.timestamp,))
                 if poses is not None:
                     return poses[0]
@@ -198,18 +200,22 @@ class DefaultSolver:
         positions = np.asarray(positions, dtype=np.float64)
         if body is None:
             ready = self._fast_ready(positions, states, orientations, False)
-            if ready is not False:
-                plan = self._plan(False, len(positions), None if ready is True else ready)
+            plan = None if ready is False else self._plan(False, len(positions), None if ready is True else ready)
+            if plan is not None:
                 poses = plan.solve([self], positions, (timestamp,))
                 if poses is not None:
                     return poses[0]
         return self._solve_general(positions, states, orientations, timestamp, body)
 
     def _plan(self, template_rows, joints, held=None):
+        """The fast plan for these rows (and bones held), or None for a pattern of joints not
+        seen that is new this frame (see `_held_plan_due`)."""
         key = (template_rows, joints, self.max_twist_step, self.flip_guard,
                None if held is None else held.tobytes())
         plan = self._plans.get(key)
         if plan is None:
+            if held is not None and not _held_plan_due(self, key):
+                return None
             if len(self._plans) > 16:
                 self._plans.clear()
             rows = self.template_order if template_rows else np.arange(self.rig.count)
@@ -730,6 +736,16 @@ class _FastPlan:
         return poses
 
 
+def _held_plan_due(solver, key):
+    """Whether to build the plan for a pattern of joints not seen: only when the previous frame
+    had the same pattern. A joint that flickers in and out goes through the general code
+    (building a plan costs about as much, 0.2 ms, and would push useful plans out of the
+    cache); a lost joint that stays lost gets its plan."""
+    due = solver._pending_plan == key
+    solver._pending_plan = key
+    return due
+
+
 def solve_many(solvers, samples):
     """Solve one PoseSample per solver (each solver's own state; distinct solvers), in one
     vectorised pass when every solver is a DefaultSolver on template joints whose frame
@@ -781,11 +797,12 @@ def solve_many(solvers, samples):
                     if all(h is not None for h in held):
                         key = (*key, *(h.tobytes() for h in held))
                         plan = cache.get(key)
-                        if plan is None:
+                        if plan is None and _held_plan_due(solvers[0], key):
                             if len(cache) > 16:
                                 cache.clear()
                             plan = cache[key] = _FastPlan(solvers, rows, joints if shared else joints * count, held)
-                        poses = plan.solve(solvers, positions, [x.timestamp for x in samples])
-                        if poses is not None:
-                            return poses
+                        if plan is not None:
+                            poses = plan.solve(solvers, positions, [x.timestamp for x in samples])
+                            if poses is not None:
+                                return poses
     return [s.solve(x) for s, x in zip(solvers, samples)]
