@@ -72,3 +72,26 @@ def test_bad_source_is_reported_with_the_file(tmp_path):
     assert done.returncode == 1
     assert f"{bad}:1: not a ZZavatar take" in done.stderr
     assert not (tmp_path / "x.blend").exists()
+
+
+def _arm_swing(blend, bone):
+    """The largest angle (degrees) the bone turns away from its first frame's rotation over the baked Action."""
+    arm, action, _ = _action_keys(blend)
+    curves = {fc.array_index: fc for fc in action_fcurves(action, arm)
+              if fc.data_path == f'pose.bones["{bone}"].rotation_quaternion'}
+    frames = range(int(action.frame_range[0]), int(action.frame_range[1]) + 1)
+    w = np.array([[curves[i].evaluate(f) for i in range(4)] for f in frames])
+    w /= np.linalg.norm(w, axis=1, keepdims=True)
+    return float(np.degrees(2 * np.arccos(np.minimum(np.abs(w @ w[0]), 1.0))).max())
+
+
+def test_bake_facing_mirror_moves_the_other_arm(tmp_path):
+    # The sample take waves its right hand: followed, the avatar's right arm waves; mirrored,
+    # its left arm does, as a mirror image would.
+    swings = {}
+    for facing in ("follow", "mirror"):
+        _run("bake", TAKE, "--facing", facing, "--blend", tmp_path / f"{facing}.blend")
+        swings[facing] = {side: _arm_swing(tmp_path / f"{facing}.blend", f"ELBOW_{side}") for side in ("LEFT", "RIGHT")}
+    assert swings["follow"]["RIGHT"] > 2 * swings["follow"]["LEFT"]
+    assert swings["mirror"]["LEFT"] > 2 * swings["mirror"]["RIGHT"]
+    assert abs(swings["follow"]["RIGHT"] - swings["mirror"]["LEFT"]) < 1.0

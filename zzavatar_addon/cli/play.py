@@ -59,6 +59,8 @@ def _common(p):
                    help="the avatar's .obj (its .bvh/.sk beside it); default: the sample humanoid")
     p.add_argument("--solver", choices=("default", "classic"), default="default")
     p.add_argument("--filter", choices=FILTERS, default="none")
+    p.add_argument("--facing", choices=("follow", "mirror"), default="follow",
+                   help="follow: the avatar turns with the performer; mirror: it faces them like a mirror")
     p.add_argument("--fps", type=float, default=None, help="scene frame rate (default: Blender's 24)")
     p.add_argument("--blend", metavar="OUT.blend", help="save the .blend here")
 
@@ -176,7 +178,8 @@ def play(bpy, args, out, armature, mesh):
     source = source_for_path(args.source, clock=clock, threaded=bool(args.realtime))
     session = LiveSession(source, clock=clock)
     driver = AvatarDriver(armature)
-    pipeline = MotionPipeline.for_skeleton(driver.skeleton, kind=args.solver, filters=filter_chain(args.filter))
+    pipeline = MotionPipeline.for_skeleton(driver.skeleton, kind=args.solver, filters=filter_chain(args.filter),
+                                           facing=args.facing)
     session.add_avatar(DrivenAvatar(armature.name, pipeline, driver.apply))
     session.start()
     record = None
@@ -262,7 +265,7 @@ def run_play(args, out=sys.stdout):
         if args.bake or args.render:
             from ..blender.bake import bake_take
             action = bake_take(armature, record or args.source, scene=bpy.context.scene, solver=args.solver,
-                               filters=filter_chain(args.filter), progress=Progress("bake", out))
+                               filters=filter_chain(args.filter), facing=args.facing, progress=Progress("bake", out))
             print(f"baked action '{action.name}': frames {action.frame_range[0]:.0f}..{action.frame_range[1]:.0f}",
                   file=out)
         if args.blend:
@@ -289,7 +292,7 @@ def run_bake(args, out=sys.stdout):
         action = bake_take(armature, args.source, scene=bpy.context.scene, solver=args.solver,
                            filters=filter_chain(args.filter), zero_phase=args.zero_phase,
                            interpolation=args.interpolation, name=args.name, user_id=args.user,
-                           progress=Progress("bake", out))
+                           facing=args.facing, progress=Progress("bake", out))
         took = time.perf_counter() - t0
         lo, hi = action.frame_range
         scene = bpy.context.scene
