@@ -212,15 +212,9 @@ class DefaultSolver:
         seen that is new this frame (see `_held_plan_due`)."""
         key = (template_rows, joints, self.max_twist_step, self.flip_guard,
                None if held is None else held.tobytes())
-        plan = self._plans.get(key)
-        if plan is None:
-            if held is not None and not _held_plan_due(self, key):
-                return None
-            if len(self._plans) > 16:
-                self._plans.clear()
-            rows = self.template_order if template_rows else np.arange(self.rig.count)
-            plan = self._plans[key] = _FastPlan([self], [rows], joints, None if held is None else [held])
-        return plan
+        rows = self.template_order if template_rows else np.arange(self.rig.count)
+        return _cached_plan(self, key, lambda: _FastPlan([self], [rows], joints, None if held is None else [held]),
+                            held=held is not None)
 
     def _fast_ready(self, positions, states, orientations, template_rows):
         """Whether this frame may take the fast path: True when every joint used is seen,
@@ -746,6 +740,17 @@ def _held_plan_due(solver, key):
     return due
 
 
+def _cached_plan(solver, key, build, held=False):
+    """solver._plans[key], made by build() when missing (at most 17 kept); for a pattern of
+    joints not seen (held) only once it repeats (see `_held_plan_due`), else None."""
+    plan = solver._plans.get(key)
+    if plan is None and (not held or _held_plan_due(solver, key)):
+        if len(solver._plans) > 16:
+            solver._plans.clear()
+        plan = solver._plans[key] = build()
+    return plan
+
+
 def solve_many(solvers, samples):
     """Solve one PoseSample per solver (each solver's own state; distinct solvers), in one
     vectorised pass when every solver is a DefaultSolver on template joints whose frame
@@ -769,40 +774,33 @@ def solve_many(solvers, samples):
             key.append((id(s), s._version, s.max_twist_step, s.flip_guard))
         else:
             key = (shared, *key)
-            cache = solvers[0]._plans
-            plan = cache.get(key)
+            owner = solvers[0]
+            joints = len(first.positions)
+            row_count = joints if shared else joints * count
+
+            def rows():
+                return [s.template_order + (0 if shared else k * joints) for k, s in enumerate(solvers)]
+
+            plan = owner._plans.get(key)
             if plan is None and len(set(map(id, solvers))) == count:
-                if len(cache) > 16:
-                    cache.clear()
-                joints = len(first.positions)
-                rows = [s.template_order + (0 if shared else k * joints) for k, s in enumerate(solvers)]
-                plan = cache[key] = _FastPlan(solvers, rows, joints if shared else joints * count)
+                plan = _cached_plan(owner, key, lambda: _FastPlan(solvers, rows(), row_count))
             if plan is not None:
                 if shared:
                     positions, states = first.positions, first.states
                 else:
                     positions = np.concatenate([x.positions for x in samples])
                     states = np.concatenate([x.states for x in samples])
-                if (states.min() >= plan.min_state and math.isfinite(positions.sum()) if plan.need_all
+                if not (states.min() >= plan.min_state and math.isfinite(positions.sum()) if plan.need_all
                         else (np.isfinite(positions.take(plan.need, 0)).all()
                               and (states.take(plan.need) >= plan.need_min).all())):
+                    # some joints not seen: the bones they observe are held, in a plan of their own
+                    held_rows = rows()
+                    held = [s._held(positions, states, r) for s, r in zip(solvers, held_rows)]
+                    plan = None if any(h is None for h in held) else _cached_plan(
+                        owner, (*key, *(h.tobytes() for h in held)),
+                        lambda: _FastPlan(solvers, held_rows, row_count, held), held=True)
+                if plan is not None:
                     poses = plan.solve(solvers, positions, [x.timestamp for x in samples])
                     if poses is not None:
                         return poses
-                else:
-                    # some joints not seen: the bones they observe are held, in a plan of their own
-                    joints = len(first.positions)
-                    rows = [s.template_order + (0 if shared else k * joints) for k, s in enumerate(solvers)]
-                    held = [s._held(positions, states, r) for s, r in zip(solvers, rows)]
-                    if all(h is not None for h in held):
-                        key = (*key, *(h.tobytes() for h in held))
-                        plan = cache.get(key)
-                        if plan is None and _held_plan_due(solvers[0], key):
-                            if len(cache) > 16:
-                                cache.clear()
-                            plan = cache[key] = _FastPlan(solvers, rows, joints if shared else joints * count, held)
-                        if plan is not None:
-                            poses = plan.solve(solvers, positions, [x.timestamp for x in samples])
-                            if poses is not None:
-                                return poses
     return [s.solve(x) for s, x in zip(solvers, samples)]
