@@ -78,6 +78,18 @@ def _mirrored(items, span, make):
     return [make(x, span - x.timestamp) for x in reversed(items)]
 
 
+def _both_ways(stages, items, span, make, copy=lambda x: x):
+    """Items through each filter forward, then backward over mirrored time: zero phase, no lag.
+    make(item, t): a copy of the item at time t; copy: protects items a filter may change in place."""
+    for f in stages:
+        f.reset()
+        first = [copy(f.filter(copy(x))) for x in items]
+        f.reset()
+        back = [copy(f.filter(x)) for x in _mirrored(first, span, make)]
+        items = _mirrored(back, span, make)
+    return items
+
+
 def _solve_all(pipeline, samples, zero_phase, report):
     """SolvedPoses of every sample through the pipeline (the live step, or its zero-phase form)."""
     n = len(samples)
@@ -93,12 +105,7 @@ def _solve_all(pipeline, samples, zero_phase, report):
     faced = [pipeline.facing.apply(s) for s in samples]
     positions = [f for _, f in filters.stages if f.kind == "position"]
     rotations = [f for _, f in filters.stages if f.kind == "rotation"]
-    for f in positions:
-        f.reset()
-        first = [f.filter(s) for s in faced]
-        f.reset()
-        back = [f.filter(s) for s in _mirrored(first, span, lambda s, t: s.copy(timestamp=t))]
-        faced = _mirrored(back, span, lambda s, t: s.copy(timestamp=t))
+    faced = _both_ways(positions, faced, span, lambda s, t: s.copy(timestamp=t))
     report(0.2)
     poses = []
     for i, s in enumerate(faced):
@@ -111,12 +118,7 @@ def _solve_all(pipeline, samples, zero_phase, report):
         out.timestamp = t
         return out
 
-    for f in rotations:
-        f.reset()
-        first = [f.filter(p.copy()).copy() for p in poses]
-        f.reset()
-        back = [f.filter(p).copy() for p in _mirrored(first, span, with_time)]
-        poses = _mirrored(back, span, with_time)
+    poses = _both_ways(rotations, poses, span, with_time, copy=lambda p: p.copy())
     if rotations and filters.rig is not None:
         for p in poses:
             p.world = filters.rig.world_from_local(p.local)
@@ -199,13 +201,7 @@ def _solve_arrays(pipeline, motion, user_id, zero_phase, report):
         samples = [PoseSample(times[i], positions[i], states[i], None if ori is None else ori[i], uid)
                    for i in range(len(idx))]
         if zero_phase:
-            span = times[0] + times[-1]
-            for f in stages:
-                f.reset()
-                first = [f.filter(x) for x in samples]
-                f.reset()
-                back = [f.filter(x) for x in _mirrored(first, span, lambda x, t: x.copy(timestamp=t))]
-                samples = _mirrored(back, span, lambda x, t: x.copy(timestamp=t))
+            samples = _both_ways(stages, samples, times[0] + times[-1], lambda x, t: x.copy(timestamp=t))
         else:
             for k, x in enumerate(samples):
                 for f in stages:
