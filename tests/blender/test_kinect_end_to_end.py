@@ -10,6 +10,7 @@ bpy = pytest.importorskip("bpy")
 from zzavatar_addon.blender import runtime  # noqa: E402
 from zzavatar_addon.blender.avatar import import_avatar  # noqa: E402
 from zzavatar_addon.core.skeleton import INDEX, y_up_to_z_up  # noqa: E402
+from zzavatar_addon.motion.metrics import vector_angles  # noqa: E402
 from zzavatar_addon.kinect.emubus import EmuClock  # noqa: E402
 from zzavatar_addon.kinect.emuframes import ArrayFrames  # noqa: E402
 from zzavatar_addon.kinect.emulator import EmulatedBackend, EmulatedKinect  # noqa: E402
@@ -47,8 +48,7 @@ def test_emulated_kinect_drives_the_avatar_along_the_true_motion():
                     pb = armature.pose.bones[bone]
                     got = np.array(armature.matrix_world @ pb.tail - armature.matrix_world @ pb.head)
                     want = y_up_to_z_up(seq.truth[i, INDEX[bone]] - seq.truth[i, INDEX[parents[bone]]])
-                    cos = got @ want / np.linalg.norm(got) / np.linalg.norm(want)
-                    angles.append(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+                    angles.append(vector_angles(got, want))
             time.sleep(0.005)
     finally:
         runtime.stop()

@@ -8,6 +8,7 @@ bpy = pytest.importorskip("bpy")
 from zzavatar_addon.blender.avatar import import_avatar  # noqa: E402
 from zzavatar_addon.blender.driver import AvatarDriver  # noqa: E402
 from zzavatar_addon.core.skeleton import INDEX, y_up_to_z_up  # noqa: E402
+from zzavatar_addon.motion.metrics import vector_angles  # noqa: E402
 from zzavatar_addon.motion.pipeline import MotionPipeline  # noqa: E402
 from zzavatar_addon.session.live import DrivenAvatar, LiveSession  # noqa: E402
 from zzavatar_addon.sources.files import KinectCsvSource  # noqa: E402
@@ -49,9 +50,7 @@ def test_real_kinect_v2_recording_drives_the_sample_avatar():
             i, p = INDEX[bone], INDEX[parents[bone]]
             if sample.states[i] < 2 or sample.states[p] < 2:
                 continue
-            want = y_up_to_z_up(sample.positions[i] - sample.positions[p])
-            want /= np.linalg.norm(want)
-            angle = np.degrees(np.arccos(np.clip(d @ want, -1, 1)))
+            angle = vector_angles(d, y_up_to_z_up(sample.positions[i] - sample.positions[p]))
             worst = max(worst, angle)
             checked += 1
     session.stop()

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from zzavatar_addon.core.skeleton import INDEX, template
+from zzavatar_addon.motion.metrics import vector_angles
 from zzavatar_addon.sources.kinect import KinectPoseSource
 from zzavatar_addon.tracker.tracker import Tracker
 from zzavatar_addon.tracker.synthetic import render_sequence
@@ -48,8 +49,7 @@ def test_emulator_to_skeleton():
                 for a, b in BONES:
                     u = s.positions[b] - s.positions[a]
                     v = seq.truth[i, b] - seq.truth[i, a]
-                    cos = u @ v / np.linalg.norm(u) / np.linalg.norm(v)
-                    angles.append(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+                    angles.append(vector_angles(u, v))
             time.sleep(0.005)
     finally:
         src.stop()
