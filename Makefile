@@ -8,9 +8,10 @@ VENV_OLD := .venv/py311
 VENV_NEW := .venv/py313
 VENV_CORE := .venv/core
 VENVS := $(if $(PY311),$(VENV_OLD)) $(if $(PY313),$(VENV_NEW))
+DEMO_PY := $(firstword $(VENVS))
 PYCORE := $(or $(PY311),$(PY313))
 
-.PHONY: demo test extension bench venvs clean check-pythons
+.PHONY: demo test extension bench venvs native clean check-pythons
 
 check-pythons:
 	@if [ -z "$(PY311)" ]; then echo "WARNING: Python 3.11 not found (PATH, then pyenv): Blender 4.2 LTS is NOT tested"; fi
@@ -37,9 +38,13 @@ $(VENV_CORE)/.ready: requirements/core.txt
 
 venvs: check-pythons $(addsuffix /.ready,$(VENVS))
 
+# The compiled kernel for this platform (skipped with a warning when there is no C compiler).
+native: venvs
+	$(DEMO_PY)/bin/python scripts/build_kernel.py
+
 # The whole suite under bpy in background mode, on every Blender whose Python was found,
 # then the pure core once more in a Python without Blender (the bpy tests skip there).
-test: venvs $(VENV_CORE)/.ready
+test: venvs $(VENV_CORE)/.ready native
 	@status=0; for v in $(VENVS); do \
 	  echo "=== $$v: $$($$v/bin/python -c 'import bpy; print("Blender", bpy.app.version_string)')"; \
 	  $$v/bin/python -m pytest $(PYTEST_ARGS) || status=1; \
@@ -48,14 +53,15 @@ test: venvs $(VENV_CORE)/.ready
 	$(VENV_CORE)/bin/python -m pytest $(PYTEST_ARGS) --ignore=tests/blender || status=1; \
 	exit $$status
 
-DEMO_PY := $(firstword $(VENVS))
-demo: venvs
+demo: venvs native
 	$(DEMO_PY)/bin/python -m zzavatar_addon demo -o out
 
+# The kernel for every platform is cross-compiled with zig (from the package index).
 extension: venvs
+	$(DEMO_PY)/bin/python -m pip install -q -r requirements/build.txt
 	$(DEMO_PY)/bin/python scripts/build_extension.py --output dist
 
-bench: venvs
+bench: venvs native
 	$(DEMO_PY)/bin/python scripts/bench_solver.py
 	$(DEMO_PY)/bin/python -m scripts.bench_kinect
 	$(DEMO_PY)/bin/python scripts/bench_tracker.py

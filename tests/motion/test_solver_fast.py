@@ -1,8 +1,11 @@
-"""The default solver's fast path and batched solve agree with its general code."""
+"""The default solver's fast path and batched solve agree with its general code, with the
+fast path's arithmetic in the compiled kernel and in numpy."""
 
 import numpy as np
 import pytest
 
+from zzavatar_addon import native
+from zzavatar_addon.motion import one_euro, solver_default
 from zzavatar_addon.core.bvh_format import read_bvh
 from zzavatar_addon.core.skeleton import template
 from zzavatar_addon.motion.bvh_motion import positions_from_bvh, skeleton_from_bvh
@@ -17,6 +20,18 @@ from ._data import shared
 from .synth import smooth_motion
 
 KEYS = ("local", "world", "translation", "body")
+
+
+@pytest.fixture(autouse=True, params=["kernel", "numpy"])
+def fast_code(request):
+    """Every test here runs with the fast path in the compiled kernel, then in numpy."""
+    on = request.param == "kernel"
+    if on and native.LIB is None:
+        pytest.skip(f"the compiled kernel is {native.STATUS}")
+    old = solver_default.use_native(on), one_euro.use_native(on)
+    yield request.param
+    solver_default.use_native(old[0])
+    one_euro.use_native(old[1])
 
 
 class General(DefaultSolver):
@@ -135,7 +150,11 @@ def test_facing_yaw_plain_floats_match_numpy():
 
 
 class GeneralEuro(OneEuroPositions):
-    """One Euro positions without the all-seen shortcut."""
+    """One Euro positions without the all-seen shortcut (in numpy or the kernel)."""
+
+    def reset(self):
+        super().reset()
+        self._native = None
 
     def _filter_all(self, sample, x, smin):
         self._x_finite = False
@@ -159,6 +178,15 @@ def test_one_euro_positions_all_seen_shortcut_matches(which, monkeypatch):
     orig = OneEuroPositions._filter_all
     monkeypatch.setattr(OneEuroPositions, "_filter_all",
                         lambda self, *a: (shortcut.append(1), orig(self, *a))[1])
+    if fast._native is not None:
+        kernel = one_euro._NativeEuro.filter
+
+        def counted(self, *a):
+            out = kernel(self, *a)
+            if out is not None:
+                shortcut.append(1)
+            return out
+        monkeypatch.setattr(one_euro._NativeEuro, "filter", counted)
     for s in samples:
         a, b = fast.filter(s), slow.filter(s)
         assert np.array_equal(np.isnan(a.positions), np.isnan(b.positions))

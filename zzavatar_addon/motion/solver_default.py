@@ -34,6 +34,7 @@ import math
 
 import numpy as np
 
+from .. import native
 from ..core.skeleton import INDEX
 from . import quaternions as qt
 from .observation import BoneObservation
@@ -623,22 +624,48 @@ class _FastPlan:
         used[self.need] = True
         self.unused = None if used.all() else ~used[:, None]
         self._last = None       # the arrays handed to the solvers last time (views into these)
+        self.dirs, self.hm_all, self.flip_all = d, hm, f
+        self.held_order = cat([rows for rows, _ in self.held_levels]) if nh else np.zeros(0, np.int64)
+        self.held_parent = cat([parents for _, parents in self.held_levels]) if nh else np.zeros(0, np.int64)
+        self.native = _NativePlan(self) if native.LIB is not None and _native_state["on"] else None
 
     def solve(self, solvers, positions, timestamps):
         """positions: (rows, 3) stacked inputs; returns the SolvedPoses, or None when a
         frame needs the general code (nothing is changed then)."""
-        a_count, total, nb = self.count, self.total, self.nb
-        if self.unused is not None:
-            positions = np.where(self.unused, 0.0, positions)
-        vals, vecs = _eigh(positions.reshape(-1).dot(self.g).reshape(a_count, 4, 4))
+        nat = self.native
+        if nat is not None:
+            got = nat.solve(self, solvers, positions)
+            if got is not None and not nat.verified and not nat.verify(self, solvers, positions, got):
+                self.native = None
+                got = self._arrays(solvers, positions)
+        else:
+            got = self._arrays(solvers, positions)
+        return None if got is None else self._commit(solvers, *got, timestamps)
+
+    def _prev(self, solvers):
+        """The solvers' previous worlds, bodies and locals, stacked; from the last frame's
+        output when they are still its views (None otherwise)."""
         last = self._last
         if last is not None:
             for s, w, lo, bd in zip(solvers, *last[:3]):
                 if s.world is not w or s.local is not lo or s.body is not bd:
-                    last = None     # some state replaced since (general code, reset)
-                    break
-        if last is not None:
-            world_prev, body_prev, prev, lb_prev, local_prev = last[3:]
+                    return None     # some state replaced since (general code, reset)
+        return last
+
+    def _arrays(self, solvers, positions):
+        """The frame's stacked output (worlds then locals, see iout), root translations,
+        and the solved bones' new worlds and locals; None when it needs the general code.
+        Changes nothing."""
+        a_count, total, nb = self.count, self.total, self.nb
+        if self.unused is not None:
+            positions = np.where(self.unused, 0.0, positions)
+        vals, vecs = _eigh(positions.reshape(-1).dot(self.g).reshape(a_count, 4, 4))
+        last = self._prev(solvers)
+        t2, lo_local = 2 * total, self.lo_local
+        if last is not None and last[4] is not None:
+            out_prev, prev, lb_prev = last[3:]
+            world_prev, body_prev = out_prev[:total], out_prev[t2:t2 + a_count]
+            local_prev = out_prev[lo_local:lo_local + total]
         else:
             if a_count == 1:
                 world_prev, local_prev, body_prev = solvers[0].world, solvers[0].local, solvers[0].body[None]
@@ -709,8 +736,13 @@ class _FastPlan:
             flip = hemi < 0
             lb[flip] = -lb[flip]
         out = np.concatenate([worlds, lb, lh] if self.nh else [worlds, lb]).take(self.iout, 0)
-        world, local = out[:self.lo_local], out[self.lo_local:]
         trans = positions.take(self.root_rows, 0) - self.rest_root
+        return out, trans, w_new, lb
+
+    def _commit(self, solvers, out, trans, w_new, lb, timestamps):
+        """Hand the frame's output to the solvers (their new state) and make the poses."""
+        a_count, total = self.count, self.total
+        world, local = out[:self.lo_local], out[self.lo_local:]
         solved = self.solved.copy()
         poses = []
         ws, ls, bs = [], [], []
@@ -726,8 +758,100 @@ class _FastPlan:
             poses.append(SolvedPose.of_arrays(local[total + lo:total + hi], world[total + lo:total + hi],
                                               trans[a_count + k], solved[lo:hi], world[t2 + a_count + k],
                                               float(timestamps[k])))
-        self._last = (ws, ls, bs, world[:total], world[t2:t2 + a_count], w_new, lb, local[:total])
+        self._last = (ws, ls, bs, out, w_new, lb)
         return poses
+
+
+# -- the compiled fast path -------------------------------------------------------------
+# With the kernel built for this platform (see zzavatar_addon/native), a plan's frame is
+# one C call doing `_FastPlan._arrays`'s arithmetic; the first frame of each plan is also
+# solved by the numpy code and compared (to 1e-9), and a plan whose kernel disagrees goes
+# back to numpy for good, with a warning. Outputs go to native.Slots (solvers and poses keep
+# views into their frame's slot, never written again).
+
+_native_state = {"on": True, "warned": False}
+
+
+def use_native(on):
+    """Whether new plans use the compiled kernel (where it is built); returns the old setting."""
+    old, _native_state["on"] = _native_state["on"], bool(on)
+    return old
+
+
+class _NativePlan:
+    """A plan's constants as the kernel's ZZPlan, and its buffers."""
+
+    def __init__(self, plan):
+        c = np.ascontiguousarray
+        i64 = lambda a: c(np.asarray(a, dtype=np.int64))       # noqa: E731
+        f64 = lambda a: c(np.asarray(a, dtype=np.float64))     # noqa: E731
+        nb, nh, count, total = plan.nb, plan.nh, plan.count, plan.total
+        rows = plan.dmat.shape[1]
+        hm = np.broadcast_to(np.asarray(plan.hm_all, np.float64), (nb,))
+        flip = np.broadcast_to(np.asarray(plan.flip_all, bool), (nb,)).astype(np.uint8)
+        g_row, g_col = np.nonzero(plan.g)
+        d_row, d_col = np.nonzero(plan.dmat)
+        keep = dict(g_row=i64(g_row), g_col=i64(g_col), g_val=f64(plan.g[g_row, g_col]),
+                    d_row=i64(d_row), d_col=i64(d_col), d_val=f64(plan.dmat[d_row, d_col]),
+                    dirs=f64(plan.dirs), hmts=f64(hm), flip=c(flip),
+                    bones=i64(plan.bones), ipr=i64(plan.ipr), ip=i64(plan.ip), held_state=i64(plan.held_state),
+                    held_order=i64(plan.held_order), held_parent=i64(plan.held_parent), iout=i64(plan.iout),
+                    root_rows=i64(plan.root_rows), rest_root=f64(plan.rest_root),
+                    work=np.zeros(native.LIB.zz_work_size(nb, nh, count)))
+        self._keep = keep           # the struct points into these
+        st = native.ZZPlan(abi=native.ABI, count=count, total=total, nb=nb, nh=nh, rows=rows,
+                           n_out=len(plan.iout), no_flip=int(plan.no_flip), g_nnz=len(g_row), d_nnz=len(d_row),
+                           steady=-1.0 if plan.steady is None else float(plan.steady),
+                           half_guard=0.5 * float(FLIP_GUARD))
+        for name, arr in keep.items():
+            setattr(st, name, arr.ctypes.data_as(type(getattr(st, name))))
+        self.struct = st
+        self.ref = native.ctypes.byref(st)
+        self.fn = native.LIB.zz_plan_solve
+        self.pos = np.zeros((rows, 3))
+        self.pos_addr = self.pos.ctypes.data
+        self.prev = np.zeros((2 * total + count, 4))      # [worlds, locals, bodies] gathered
+        pa = self.prev.ctypes.data
+        self.prev_addrs = (pa, pa + 32 * total, pa + 64 * total)
+        self.slots = native.Slots([(len(plan.iout), 4), (2 * count, 3)], count=32)
+        self.offsets = (32 * 2 * total + 32 * 2 * count, 32 * 2 * total)   # locals, bodies in an output
+        self.last_out = None
+        self.last_addr = 0
+        self.verified = False
+
+    def solve(self, plan, solvers, positions):
+        """_FastPlan._arrays's result from the kernel (no new worlds and locals apart), or None."""
+        self.pos[...] = positions
+        last = plan._prev(solvers)
+        if last is not None and last[3] is self.last_out:
+            a = self.last_addr
+            wp, lp, bp = a, a + self.offsets[0], a + self.offsets[1]
+        else:
+            total = plan.total
+            prev = self.prev
+            for s, (lo, hi) in zip(solvers, plan.spans):
+                prev[lo:hi] = s.world
+                prev[total + lo:total + hi] = s.local
+            prev[2 * total:] = [s.body for s in solvers]
+            wp, lp, bp = self.prev_addrs
+        addr, trans_addr = self.slots.peek()
+        if self.fn(self.ref, self.pos_addr, wp, lp, bp, addr, trans_addr):
+            return None
+        out, trans = self.slots.take()
+        self.last_out, self.last_addr = out, addr
+        return out, trans, None, None
+
+    def verify(self, plan, solvers, positions, got):
+        """Whether the kernel's first frame agrees with the numpy code's."""
+        ref = plan._arrays(solvers, positions)
+        self.verified = ref is not None and all(
+            np.allclose(x, y, rtol=0.0, atol=1e-9) for x, y in zip(got[:2], ref[:2]))
+        if not self.verified and not _native_state["warned"]:
+            _native_state["warned"] = True
+            import warnings
+            warnings.warn(f"ZZavatar: the compiled kernel ({native.STATUS}) disagrees with the numpy "
+                          "solver; using numpy", RuntimeWarning, stacklevel=2)
+        return self.verified
 
 
 def _held_plan_due(solver, key):
