@@ -1,6 +1,6 @@
 """Benchmark the live session against Blender's depsgraph, its latency, and baking against the bundled BVH importer.
 
-Usage: python scripts/bench_session.py [--data DIR] [--ticks N] [--no-write]   (under the bpy module)
+Usage: python scripts/bench_session.py [--data DIR] [--ticks N] [--seconds S] [--no-write]   (under the bpy module)
 Writes its section of docs/benchmarks.md, one per Blender version (`make bench` runs it under each),
 between <!-- session X.Y:start --> and <!-- session X.Y:end -->.
 """
@@ -30,6 +30,8 @@ from zzavatar_addon.blender.driver import AvatarDriver  # noqa: E402
 from zzavatar_addon.core.bvh_format import POSITIONS, ROTATIONS, read_bvh  # noqa: E402
 from zzavatar_addon.core.rig import rig_from_bvh  # noqa: E402
 from zzavatar_addon.core.skeleton import y_up_to_z_up  # noqa: E402
+from zzavatar_addon import native  # noqa: E402
+from zzavatar_addon.motion import one_euro, solver_default  # noqa: E402
 from zzavatar_addon.motion import quaternions as qt  # noqa: E402
 from zzavatar_addon.motion.filter_chain import FilterChain  # noqa: E402
 from zzavatar_addon.motion.one_euro import OneEuroPositions  # noqa: E402
@@ -89,14 +91,16 @@ def per_tick(ticks):
 
 
 def latency(seconds, rate=60.0):
-    """Real time: threaded source, 60 Hz ticks; time from a sample's arrival at the source to its pose applied (and evaluated)."""
+    """As the viewport timer drives it: threaded source, 60 Hz ticks. Per tick that applied both avatars, the
+    session work and the depsgraph update after it; and the time from a sample's arrival at the source to its
+    pose applied (and evaluated)."""
     arms, _ = _scene_with_avatars()
     source = TakeSource(TAKE, threaded=True, loop=True)
     session = _session(arms, source)
     session.start()
     layer = bpy.context.view_layer
     rec = source.recording
-    to_apply, to_graph = [], []
+    to_apply, to_graph, work, graph = [], [], [], []
     period = 1.0 / rate
     next_tick = time.monotonic()
     end = next_tick + seconds
@@ -105,21 +109,40 @@ def latency(seconds, rate=60.0):
         delay = next_tick - time.monotonic()
         if delay > 0:
             time.sleep(delay)
-        if not session.tick():
+        t0 = time.perf_counter()
+        applied = session.tick()
+        t1 = time.perf_counter()
+        if not applied:
             continue
-        applied = time.monotonic()
+        done = time.monotonic()
         layer.update()
+        t2 = time.perf_counter()
         evaluated = time.monotonic()
+        if applied == 2:
+            work.append(t1 - t0)
+            graph.append(t2 - t1)
         s = session.avatars[0].sample
         lap_len = rec.duration + source._period()
         lap = round((s.timestamp - rec.timestamps[0]) // lap_len) if lap_len > 0 else 0
         i = int(np.argmin(np.abs(rec.timestamps + lap * lap_len - s.timestamp)))
         arrival = source._t0 + lap * lap_len + rec.timestamps[i] - rec.timestamps[0]   # when the thread queues it
-        to_apply.append(applied - arrival)
+        to_apply.append(done - arrival)
         to_graph.append(evaluated - arrival)
     session.stop()
     return {"to_apply": to_apply, "to_graph": to_graph, "session": session.stats.latency_ms,
-            "dropped": source.stats.dropped, "delivered": source.stats.delivered}
+            "dropped": source.stats.dropped, "delivered": source.stats.delivered, "work": work, "graph": graph}
+
+
+def timer_driven(seconds):
+    """latency() with the compiled kernel, then with the numpy code (ZZAVATAR_NATIVE=0's path), same run."""
+    with_kernel = latency(seconds)
+    old = solver_default.use_native(False), one_euro.use_native(False)
+    try:
+        numpy_only = latency(seconds)
+    finally:
+        solver_default.use_native(old[0])
+        one_euro.use_native(old[1])
+    return with_kernel, numpy_only
 
 
 _Y_TO_Z = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])   # (x, y, z) -> (x, -z, y)
@@ -299,6 +322,10 @@ def _ms(xs, q=50):
 def render(tick, lat, bake, bvh_name):
     w, g = np.array(tick["work"]), np.array(tick["graph"])
     ratio = np.median(w) / np.median(g)
+    lat, numpy_lat = lat
+    lw, lg = np.array(lat["work"]), np.array(lat["graph"])
+    nw, ng = np.array(numpy_lat["work"]), np.array(numpy_lat["graph"])
+    live_ratio = np.median(lw) / np.median(lg)
     keyed = bake["bones"] * bake["frames"]
     imp, ours = bake["importer"], bake["ours"]
     rate_import = keyed / imp["total"]
@@ -315,22 +342,40 @@ def render(tick, lat, bake, bvh_name):
         "### Session work per tick against Blender's depsgraph update",
         "",
         f"Two avatars of the sample size (humanoid + creature: {tick['bones']} bones, {tick['verts']} skinned "
-        f"vertices), the sample take played one sample per tick (looping), One Euro on joint positions. "
-        f"Session work: `LiveSession.tick()` (drain the queue, filter, solve, write both armatures' pose bones with "
-        f"foreach_set); depsgraph: `view_layer.update()` right after, timed separately. {tick['ticks']} ticks.",
+        f"vertices) following one user, One Euro on joint positions. Session work: `LiveSession.tick()` (drain the "
+        f"source, filter, solve, write both armatures' pose bones with foreach_set); depsgraph: "
+        f"`view_layer.update()` right after, timed separately; ticks that applied both avatars. Compiled kernel: "
+        f"{native.STATUS}.",
+        "",
+        f"As the viewport timer drives it (the modal operator's way): a tick every 1/60 s, the take played in real "
+        f"time by its thread (a tick drains the samples queued since the last); {len(lw)} ticks. The same run "
+        f"repeated with the numpy code in place of the kernel:",
+        "",
+        "| per tick | median (ms) | p95 (ms) | mean (ms) |",
+        "|---|---|---|---|",
+        f"| session work (2 avatars) | {_ms(lw):.3f} | {_ms(lw, 95):.3f} | {1000 * lw.mean():.3f} |",
+        f"| depsgraph update | {_ms(lg):.3f} | {_ms(lg, 95):.3f} | {1000 * lg.mean():.3f} |",
+        f"| session work, numpy code | {_ms(nw):.3f} | {_ms(nw, 95):.3f} | {1000 * nw.mean():.3f} |",
+        f"| depsgraph update, numpy run | {_ms(ng):.3f} | {_ms(ng, 95):.3f} | {1000 * ng.mean():.3f} |",
+        "",
+        f"**Ratio session / depsgraph (medians): {live_ratio:.2f}** (target at most 1: "
+        f"{'met' if live_ratio <= 1 else 'NOT met'}); ratio of means {lw.mean() / lg.mean():.2f}; "
+        f"with the numpy code {np.median(nw) / np.median(ng):.2f}.",
+        "",
+        f"Back to back (no pause between ticks, the source read inside the tick, one sample per tick: everything "
+        f"stays in the CPU caches, so both figures are smaller); {tick['ticks']} ticks:",
         "",
         "| per tick | median (ms) | p95 (ms) | mean (ms) |",
         "|---|---|---|---|",
         f"| session work (2 avatars) | {_ms(w):.3f} | {_ms(w, 95):.3f} | {1000 * w.mean():.3f} |",
         f"| depsgraph update | {_ms(g):.3f} | {_ms(g, 95):.3f} | {1000 * g.mean():.3f} |",
         "",
-        f"**Ratio session / depsgraph (medians): {ratio:.2f}** (target at most 1: "
-        f"{'met' if ratio <= 1 else 'NOT met'}); ratio of means {w.mean() / g.mean():.2f}.",
+        f"Ratio session / depsgraph back to back (medians): **{ratio:.2f}** "
+        f"({'at most 1' if ratio <= 1 else 'above 1'}); ratio of means {w.mean() / g.mean():.2f}.",
         "",
         "### Latency",
         "",
-        f"Real time for {len(lat['to_apply'])} applied ticks: threaded take source, 60 Hz ticks as the viewport "
-        f"timer. From a sample's arrival (the moment the source thread queues it) to its pose written into the pose "
+        f"The first run above ({len(lat['to_apply'])} applied ticks). From a sample's arrival (the moment the source thread queues it) to its pose written into the pose "
         f"bones, and to the depsgraph having evaluated it. Dropped samples: {lat['dropped']} of "
         f"{lat['delivered'] + lat['dropped']}.",
         "",
@@ -389,7 +434,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data")
     ap.add_argument("--ticks", type=int, default=720)
-    ap.add_argument("--latency-seconds", type=float, default=4.0)
+    ap.add_argument("--seconds", type=float, default=12.0, help="of each timer-driven run")
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
     bvh_path = data_dir(args.data) / "bvh" / "cmu_01_01.bvh"
@@ -399,7 +444,7 @@ def main(argv=None):
     zzavatar_addon.register()
     try:
         tick = per_tick(args.ticks)
-        lat = latency(args.latency_seconds)
+        lat = timer_driven(args.seconds)
         bake = bake_speed(bvh_path)
     finally:
         zzavatar_addon.unregister()

@@ -58,3 +58,28 @@ def test_real_kinect_v2_recording_drives_the_sample_avatar():
     assert checked > 100
     assert worst < 2.0, f"worst bone direction error {worst:.2f} degrees"
     assert session.stats.applied > 300 and session.stats.ticks == 400
+
+
+def test_apply_writes_what_basis_computes():
+    """The per-tick write (float buffers, root location in floats) sets the pose bones to the
+    driver's reference values, following the torso or not."""
+    armature, _, _ = import_avatar(bpy.context, SAMPLES / "creature" / "creature.obj")
+    driver = AvatarDriver(armature)
+    pipeline = MotionPipeline.for_skeleton(driver.skeleton)
+    from zzavatar_addon.motion.sample import PoseSample
+    from zzavatar_addon.takes.format import read_take
+    take = read_take(SAMPLES / "takes" / "sample_take.zztake")
+    bones = armature.pose.bones
+    n = len(bones)
+    for k, follow in [(0, True), (40, True), (80, False), (120, True)]:
+        driver.follow = follow
+        pose = pipeline.step(PoseSample(take.timestamps[k], take.positions[k], take.states[k]))
+        driver.apply(pose)
+        quats, locations = driver.basis(pose)
+        got_q, got_l = np.zeros(4 * n, np.float32), np.zeros(3 * n, np.float32)
+        bones.foreach_get("rotation_quaternion", got_q)
+        bones.foreach_get("location", got_l)
+        assert np.abs(got_q.reshape(n, 4) - quats).max() < 1e-6
+        assert np.abs(got_l.reshape(n, 3) - locations).max() < 1e-6
+        if k:                               # the first sets the origin: no move yet
+            assert follow == bool(got_l.any())

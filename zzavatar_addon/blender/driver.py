@@ -54,6 +54,13 @@ class AvatarDriver:
         r = self._root_index
         self._root_rows = slice(int(r[0]), int(r[0]) + 1) if len(r) == 1 else r
         self._locations32 = np.zeros((len(self.names), 3), np.float32)
+        # apply()'s buffers: the gathered locals, the pose-bone quaternions as foreach_set takes them
+        self._local_buf = np.zeros((len(self.names), 4, 1))
+        self._local_view = self._local_buf[:, :, 0]
+        self._quats32 = np.zeros((len(self.names), 4, 1), np.float32)
+        self._quats32_flat = self._quats32.reshape(-1)
+        self._locations32_flat = self._locations32.reshape(-1)
+        self._root_rt_rows = [m.tolist() for m in self._root_rt]     # for the usual single root, in floats
 
     def basis(self, pose):
         """Pose-bone rotation_quaternion (B, 4) and location (B, 3) values for a solved pose."""
@@ -83,11 +90,23 @@ class AvatarDriver:
     def apply(self, pose):
         """Set every pose bone in one foreach_set per property (the others' locations stay 0)."""
         locations = self._locations32
-        move = self._root_locations(pose)
-        locations[self._root_rows] = 0.0 if move is None else move
+        if len(self._root_index) == 1 and self.follow:
+            # _root_locations in floats (numpy's per-call cost dominates on 3-vectors)
+            x, y, z = pose.translation.tolist()
+            if self.origin is None:
+                self.origin = np.array([x, -z, y])
+            ox, oy, oz = self.origin.tolist()
+            mx, my, mz = x - ox, -z - oy, y - oz
+            locations[self._root_rows] = [[r[0] * mx + r[1] * my + r[2] * mz for r in self._root_rt_rows[0]]]
+        else:
+            move = self._root_locations(pose)
+            locations[self._root_rows] = 0.0 if move is None else move
         bones = self.obj.pose.bones
-        bones.foreach_set("rotation_quaternion", self._quaternions(pose).astype(np.float32).reshape(-1))
-        bones.foreach_set("location", locations.reshape(-1))
+        # _quaternions, written straight into the float32 buffer foreach_set reads
+        pose.local.take(self.order, 0, out=self._local_view)
+        np.matmul(self._maps, self._local_buf, out=self._quats32)
+        bones.foreach_set("rotation_quaternion", self._quats32_flat)
+        bones.foreach_set("location", self._locations32_flat)
         self.obj.update_tag(refresh={"DATA"})
 
     def rest_pose(self):

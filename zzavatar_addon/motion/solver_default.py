@@ -647,9 +647,9 @@ class _FastPlan:
         output when they are still its views (None otherwise)."""
         last = self._last
         if last is not None:
-            for s, w, lo, bd in zip(solvers, *last[:3]):
-                if s.world is not w or s.local is not lo or s.body is not bd:
-                    return None     # some state replaced since (general code, reset)
+            for s, w in zip(solvers, last[0]):
+                if s.world is not w:    # replaced since (general code, reset: all three together)
+                    return None
         return last
 
     def _arrays(self, solvers, positions):
@@ -834,12 +834,15 @@ class _NativePlan:
                 prev[total + lo:total + hi] = s.local
             prev[2 * total:] = [s.body for s in solvers]
             wp, lp, bp = self.prev_addrs
-        addr, trans_addr = self.slots.peek()
+        slots = self.slots
+        addr, trans_addr = slots.peek()
         if self.fn(self.ref, self.pos_addr, wp, lp, bp, addr, trans_addr):
             return None
-        out, trans = self.slots.take()
-        self.last_out, self.last_addr = out, addr
-        return out, trans, None, None
+        k = slots.next
+        slots.next = k + 1
+        out = self.last_out = slots.chunks[0][k]
+        self.last_addr = addr
+        return out, slots.chunks[1][k], None, None
 
     def verify(self, plan, solvers, positions, got):
         """Whether the kernel's first frame agrees with the numpy code's."""

@@ -93,11 +93,11 @@ class Slots:
 
     def peek(self):
         """The next slot's array addresses (take() hands its arrays out; a failed call takes none)."""
-        if self.next == self.count:
+        k = self.next
+        if k == self.count:
             self.chunks = [np.empty((self.count,) + s) for s in self.shapes]
             self.bases = [c.ctypes.data for c in self.chunks]
-            self.next = 0
-        k = self.next
+            self.next = k = 0
         return [b + n * k for b, n in zip(self.bases, self.bytes)]
 
     def take(self):
