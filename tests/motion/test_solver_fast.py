@@ -234,6 +234,9 @@ def test_frames_with_joints_not_seen_take_the_fast_path_holding_their_bones(monk
     fast, slow = DefaultSolver(template()), General(template())
     pair, alone = [DefaultSolver(template()), DefaultSolver(template(), max_twist_step=0.2)], \
         [General(template()), General(template(), max_twist_step=0.2)]
+    general = []
+    for p in pair:
+        p._solve_general = (lambda f: lambda *a, **k: (general.append(1), f(*a, **k))[1])(p._solve_general)
     for i, s in enumerate(samples):
         a = fast.solve(s)
         _same(a, slow.solve(s))
@@ -247,6 +250,9 @@ def test_frames_with_joints_not_seen_take_the_fast_path_holding_their_bones(monk
     starts = sum(1 for i in range(1, len(samples)) if patterns[i] and patterns[i] != patterns[i - 1])
     ran = [ok for n, ok in calls if ok]
     assert len(ran) >= 2 * (len(samples) - starts - 2)
+    # the pair: the general code only on those frames too (a batched attempt and its
+    # per-solver fallback used to take turns at the plan cache, never building the plan)
+    assert len(general) <= 2 * (starts + 2), (len(general), starts)
     assert sum(1 for i in lost if patterns[i] == patterns[i - 1]) > 10
 
 

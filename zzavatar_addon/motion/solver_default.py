@@ -145,7 +145,7 @@ class DefaultSolver:
         # Fast path (see _FastPlan): the joints a frame must see, and the constant results.
         self._version = next(_VERSIONS)
         self._plans = {}
-        self._pending_plan = None   # the last pattern of joints not seen without a plan yet
+        self._pending_plans = ()    # the last patterns of joints not seen asked for without a plan yet
         self._solved_all = np.zeros(rig.count, bool)
         self._solved_all[self._bones] = True
         need = np.unique(np.concatenate([self._ia, self._id, rig.body_points, [rig.root]])).astype(np.int64)
@@ -858,12 +858,13 @@ class _NativePlan:
 
 
 def _held_plan_due(solver, key):
-    """Whether to build the plan for a pattern of joints not seen: only when the previous frame
-    had the same pattern. A joint that flickers in and out goes through the general code
-    (building a plan costs about as much, 0.2 ms, and would push useful plans out of the
-    cache); a lost joint that stays lost gets its plan."""
-    due = solver._pending_plan == key
-    solver._pending_plan = key
+    """Whether to build the plan for a pattern of joints not seen: only when it was asked for
+    before (one of the last two asked: a batched attempt and its per-solver fallback ask for
+    different keys in one frame). A joint lost once goes through the general code (building a
+    plan costs about as much, and would push useful plans out of the cache); a lost joint that
+    stays lost, or comes back lost, gets its plan."""
+    due = key in solver._pending_plans
+    solver._pending_plans = (solver._pending_plans[-1:] + (key,)) if not due else solver._pending_plans
     return due
 
 
