@@ -56,6 +56,8 @@ def build(tag, compiler, cross, force=False):
         cmd += ["-target", ZIG_TARGETS[tag], "-s"]      # stripped: what the extension ships
     if not tag.startswith("windows"):
         cmd += ["-fPIC"]
+    if tag.startswith("macos"):
+        cmd += [f"-Wl,-install_name,@rpath/{out.name}"]     # not the build folder's path
     tmp = out.with_name(out.name + ".tmp")
     cmd += ["-o", str(tmp), str(SOURCE)]
     if not tag.startswith(("windows", "macos")):

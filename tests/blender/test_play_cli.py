@@ -48,7 +48,8 @@ def test_play_records_bakes_and_saves_a_blend(tmp_path):
 def test_play_stops_after_frames_and_renders_an_image_strip(tmp_path):
     out = _run("play", TAKE, "--frames", "60", "--render", tmp_path / "strip.png", "--render-frames", "3",
                "--blend", tmp_path / "p.blend")
-    assert "60 ticks, 30 samples" in out   # 60 ticks at 60 Hz: one second of the 30 fps take
+    # 60 ticks at 60 Hz: the first second of the 30 fps take, its samples 0 to 30 (at 0.9986 s)
+    assert "60 ticks, 31 samples" in out
     strip = sorted(tmp_path.glob("strip_*.png"))
     assert len(strip) == 3
     image = bpy.data.images.load(str(strip[1]))

@@ -39,18 +39,22 @@ def filter_chain(name):
 
 
 class TickClock:
-    """Virtual time advanced one tick at a time, plus the wall time spent inside the tick (for latency)."""
+    """Virtual time advanced one tick at a time, plus the wall time spent inside the tick (for latency).
+
+    Before the first tick it stands at 0: the wall time spent setting up (loading the source,
+    the avatar) must not shift when the source's samples fall due (29 or 30 samples in the first
+    second of a 30 fps take depended on the machine's speed)."""
 
     def __init__(self):
         self.base = 0.0
-        self._wall = time.perf_counter()
+        self._wall = None
 
     def advance(self, dt):
         self.base += dt
         self._wall = time.perf_counter()
 
     def __call__(self):
-        return self.base + (time.perf_counter() - self._wall)
+        return self.base if self._wall is None else self.base + (time.perf_counter() - self._wall)
 
 
 def _common(p):
