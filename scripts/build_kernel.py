@@ -12,6 +12,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -58,14 +59,16 @@ def build(tag, compiler, cross, force=False):
         cmd += ["-fPIC"]
     if tag.startswith("macos"):
         cmd += [f"-Wl,-install_name,@rpath/{out.name}"]     # not the build folder's path
-    tmp = out.with_name(out.name + ".tmp")
-    cmd += ["-o", str(tmp), str(SOURCE)]
-    if not tag.startswith(("windows", "macos")):
-        cmd += ["-lm"]
-    subprocess.run(cmd, check=True)
-    tmp.replace(out)
-    for junk in [*out.parent.glob("*.lib"), *out.parent.glob("*.pdb"), *out.parent.glob("*.tmp*")]:
-        junk.unlink()       # zig's import library and debug database for Windows
+    with tempfile.TemporaryDirectory(prefix="zzkernel-") as tmp:
+        # built under its own name in a folder of its own (zig's Windows import library and
+        # debug database stay there), then moved into place whole
+        built = Path(tmp) / out.name
+        cmd += ["-o", str(built), str(SOURCE)]
+        if not tag.startswith(("windows", "macos")):
+            cmd += ["-lm"]
+        subprocess.run(cmd, check=True, cwd=tmp)
+        shutil.move(str(built), str(out.with_name(out.name + ".new")))
+        out.with_name(out.name + ".new").replace(out)
     print(f"built {out.relative_to(REPO)}")
     return out
 
