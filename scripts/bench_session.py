@@ -31,7 +31,6 @@ from zzavatar_addon.core.bvh_format import POSITIONS, ROTATIONS, read_bvh  # noq
 from zzavatar_addon.core.rig import rig_from_bvh  # noqa: E402
 from zzavatar_addon.core.skeleton import y_up_to_z_up  # noqa: E402
 from zzavatar_addon import native  # noqa: E402
-from zzavatar_addon.motion import one_euro, solver_default  # noqa: E402
 from zzavatar_addon.motion import quaternions as qt  # noqa: E402
 from zzavatar_addon.motion.filter_chain import FilterChain  # noqa: E402
 from zzavatar_addon.motion.one_euro import OneEuroPositions  # noqa: E402
@@ -136,12 +135,11 @@ def latency(seconds, rate=60.0):
 def timer_driven(seconds):
     """latency() with the compiled kernel, then with the numpy code (ZZAVATAR_NATIVE=0's path), same run."""
     with_kernel = latency(seconds)
-    old = solver_default.use_native(False), one_euro.use_native(False)
+    old = native.use(False)
     try:
         numpy_only = latency(seconds)
     finally:
-        solver_default.use_native(old[0])
-        one_euro.use_native(old[1])
+        native.use(old)
     return with_kernel, numpy_only
 
 

@@ -12,7 +12,7 @@ import pytest
 
 from zzavatar_addon import native
 from zzavatar_addon.core.skeleton import template
-from zzavatar_addon.motion import one_euro, solver_default
+from zzavatar_addon.motion import solver_default
 from zzavatar_addon.motion.filter_chain import FilterChain
 from zzavatar_addon.motion.kinect_csv import read_kinect_csv
 from zzavatar_addon.motion.one_euro import OneEuroPositions
@@ -33,12 +33,11 @@ def _take_samples():
 
 
 def _with(on, fn):
-    old = solver_default.use_native(on), one_euro.use_native(on)
+    old = native.use(on)
     try:
         return fn()
     finally:
-        solver_default.use_native(old[0])
-        one_euro.use_native(old[1])
+        native.use(old)
 
 
 def test_kernel_is_built_where_there_is_a_compiler():
@@ -151,7 +150,7 @@ def test_a_kernel_that_disagrees_is_caught_on_its_first_frame():
     samples = _take_samples()[:20]
     ref = _with(False, lambda: [DefaultSolver(template()).solve(s) for s in samples[:1]])
     solver = DefaultSolver(template())
-    solver_default._native_state["warned"] = False
+    native._state["warned"] = False
     orig = solver_default._NativePlan.__init__
 
     def corrupted(self, plan):

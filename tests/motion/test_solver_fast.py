@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from zzavatar_addon import native
-from zzavatar_addon.motion import one_euro, solver_default
+from zzavatar_addon.motion import one_euro
 from zzavatar_addon.core.bvh_format import read_bvh
 from zzavatar_addon.core.skeleton import template
 from zzavatar_addon.motion.bvh_motion import positions_from_bvh, skeleton_from_bvh
@@ -28,10 +28,9 @@ def fast_code(request):
     on = request.param == "kernel"
     if on and native.LIB is None:
         pytest.skip(f"the compiled kernel is {native.STATUS}")
-    old = solver_default.use_native(on), one_euro.use_native(on)
+    old = native.use(on)
     yield request.param
-    solver_default.use_native(old[0])
-    one_euro.use_native(old[1])
+    native.use(old)
 
 
 class General(DefaultSolver):

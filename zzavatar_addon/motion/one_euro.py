@@ -65,7 +65,7 @@ class OneEuroPositions(_Euro):
 
     def reset(self):
         super().reset()
-        self._native = None if native.LIB is None or not _native_on["on"] else _NativeEuro()
+        self._native = _NativeEuro() if native.active() else None
 
     def seed(self, positions, timestamp=None):
         self.reset()
@@ -172,13 +172,6 @@ class OneEuroRotations(_Euro):
 
 # The all-seen step in the compiled kernel (see zzavatar_addon/native), where it is built:
 # the same arithmetic, checked against the numpy code on each filter's first such step.
-_native_on = {"on": True, "warned": False}
-
-
-def use_native(on):
-    """Whether One Euro filters reset from now on use the compiled kernel; returns the old setting."""
-    old, _native_on["on"] = _native_on["on"], bool(on)
-    return old
 
 
 class _NativeEuro:
@@ -214,38 +207,24 @@ class _NativeEuro:
             self.prev[...] = f.x
             self.dx[...] = f.dx
         dt = f._dt(sample.timestamp)
-        if not self.verified:
-            return self._verify(f, sample, dt)
         out_a, copy_a, dx_a = self.slots.peek()
         if native.LIB.zz_euro_positions(self.n, xa, sa, pa, da, dt, f.min_cutoff, f.beta, f.d_cutoff,
                                         f.inferred_scale, out_a, copy_a, dx_a):
             return None
         out, copy, dx = self.slots.take()
+        if not self.verified:
+            return self._verify(f, sample, out, dx)
         f.dx, f.x, f.t, f.last_output = dx, out, sample.timestamp, out
         self.last, self.last_addrs = (out, dx), (out_a, dx_a)
         return sample.copy(positions=copy)
 
-    def _verify(self, f, sample, dt):
-        """The first step: the numpy code's result, the kernel's compared with it."""
-        got = np.empty((2, self.n, 3))
-        dx = np.empty(self.n)
-        a = got.ctypes.data
-        xa, sa, pa, da = self.addrs
-        self.prev[...] = f.x
-        self.dx[...] = f.dx
-        rc = native.LIB.zz_euro_positions(self.n, xa, sa, pa, da, dt, f.min_cutoff, f.beta, f.d_cutoff,
-                                          f.inferred_scale, a, a + 24 * self.n, dx.ctypes.data)
-        if rc:
-            return None
-        smin = int(_min(sample.states))
-        ref = f._filter_all(sample, sample.positions, smin)
-        self.verified = bool(np.allclose(got[0], ref.positions, rtol=0.0, atol=1e-12)
+    def _verify(self, f, sample, out, dx):
+        """The first step: the numpy code's result (f's state moves on as numpy has it), the
+        kernel's (out, dx, f's state untouched) compared with it."""
+        ref = f._filter_all(sample, sample.positions, int(_min(sample.states)))
+        self.verified = bool(np.allclose(out, ref.positions, rtol=0.0, atol=1e-12)
                              and np.allclose(dx, f.dx, rtol=0.0, atol=1e-12))
         if not self.verified:
             f._native = None
-            if not _native_on["warned"]:
-                _native_on["warned"] = True
-                import warnings
-                warnings.warn(f"ZZavatar: the compiled kernel ({native.STATUS}) disagrees with the numpy "
-                              "One Euro filter; using numpy", RuntimeWarning, stacklevel=3)
+            native.disagrees("One Euro filter")
         return ref

@@ -627,7 +627,7 @@ class _FastPlan:
         self.dirs, self.hm_all, self.flip_all = d, hm, f
         self.held_order = cat([rows for rows, _ in self.held_levels]) if nh else np.zeros(0, np.int64)
         self.held_parent = cat([parents for _, parents in self.held_levels]) if nh else np.zeros(0, np.int64)
-        self.native = _NativePlan(self) if native.LIB is not None and _native_state["on"] else None
+        self.native = _NativePlan(self) if native.active() else None
 
     def solve(self, solvers, positions, timestamps):
         """positions: (rows, 3) stacked inputs; returns the SolvedPoses, or None when a
@@ -769,15 +769,6 @@ class _FastPlan:
 # back to numpy for good, with a warning. Outputs go to native.Slots (solvers and poses keep
 # views into their frame's slot, never written again).
 
-_native_state = {"on": True, "warned": False}
-
-
-def use_native(on):
-    """Whether new plans use the compiled kernel (where it is built); returns the old setting."""
-    old, _native_state["on"] = _native_state["on"], bool(on)
-    return old
-
-
 class _NativePlan:
     """A plan's constants as the kernel's ZZPlan, and its buffers."""
 
@@ -814,7 +805,7 @@ class _NativePlan:
         pa = self.prev.ctypes.data
         self.prev_addrs = (pa, pa + 32 * total, pa + 64 * total)
         self.slots = native.Slots([(len(plan.iout), 4), (2 * count, 3)], count=32)
-        self.offsets = (32 * 2 * total + 32 * 2 * count, 32 * 2 * total)   # locals, bodies in an output
+        self.offsets = (32 * plan.lo_local, 32 * 2 * total)    # the locals', the bodies' rows in an output
         self.last_out = None
         self.last_addr = 0
         self.verified = False
@@ -834,26 +825,20 @@ class _NativePlan:
                 prev[total + lo:total + hi] = s.local
             prev[2 * total:] = [s.body for s in solvers]
             wp, lp, bp = self.prev_addrs
-        slots = self.slots
-        addr, trans_addr = slots.peek()
+        addr, trans_addr = self.slots.peek()
         if self.fn(self.ref, self.pos_addr, wp, lp, bp, addr, trans_addr):
             return None
-        k = slots.next
-        slots.next = k + 1
-        out = self.last_out = slots.chunks[0][k]
-        self.last_addr = addr
-        return out, slots.chunks[1][k], None, None
+        out, trans = self.slots.take()
+        self.last_out, self.last_addr = out, addr
+        return out, trans, None, None
 
     def verify(self, plan, solvers, positions, got):
         """Whether the kernel's first frame agrees with the numpy code's."""
         ref = plan._arrays(solvers, positions)
         self.verified = ref is not None and all(
             np.allclose(x, y, rtol=0.0, atol=1e-9) for x, y in zip(got[:2], ref[:2]))
-        if not self.verified and not _native_state["warned"]:
-            _native_state["warned"] = True
-            import warnings
-            warnings.warn(f"ZZavatar: the compiled kernel ({native.STATUS}) disagrees with the numpy "
-                          "solver; using numpy", RuntimeWarning, stacklevel=2)
+        if not self.verified:
+            native.disagrees("solver")
         return self.verified
 
 

@@ -74,6 +74,28 @@ def _load():
 
 
 LIB, STATUS = _load()
+_state = {"on": True, "warned": False}
+
+
+def use(on):
+    """Whether solver plans and One Euro filters made from now on use the kernel (where it is
+    loaded); returns the old setting. Tests and benchmarks compare the two codes with it."""
+    old, _state["on"] = _state["on"], bool(on)
+    return old
+
+
+def active():
+    """Whether a new plan or filter should use the kernel."""
+    return LIB is not None and _state["on"]
+
+
+def disagrees(what):
+    """Warn, once per process, that the kernel's first result differed from the numpy code's."""
+    if not _state["warned"]:
+        _state["warned"] = True
+        import warnings
+        warnings.warn(f"ZZavatar: the compiled kernel ({STATUS}) disagrees with the numpy {what}; using numpy",
+                      RuntimeWarning, stacklevel=3)
 
 
 class Slots:
