@@ -92,8 +92,9 @@ def test_debug_view_draws_the_sensor_skeleton(running):
     bpy.context.scene.zzavatar.debug_view = True
     overlay.sync(bpy.context.scene, runtime.current())
     assert overlay.active_handles() == ["skeleton"]
-    coords, colours = overlay.skeleton_lines(rt)
-    assert len(coords) >= 2 * 20 and len(coords) == len(colours)
+    lines, line_colours, points, point_colours = overlay.skeleton_geometry(rt)
+    assert len(lines) >= 2 * 20 and len(lines) == len(line_colours)
+    assert len(points) >= 20 and len(points) == len(point_colours)
 
 
 def test_nothing_survives_stop_unregister_or_loading_a_file(running, addon):
