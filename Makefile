@@ -51,8 +51,11 @@ test: venvs $(VENV_CORE)/.ready
 	done; \
 	exit $$status
 
+# Blender 4.2's bpy module cannot draw offscreen (no GPU in background mode): the demo says
+# so, and the overlay picture (out/demo_overlay.png) is drawn by the 5.x venv when there is one.
 demo: venvs
 	$(DEMO_PY)/bin/python -m zzavatar_addon demo -o out
+	$(if $(and $(PY313),$(filter-out $(VENV_NEW),$(DEMO_PY))),$(VENV_NEW)/bin/python -m zzavatar_addon overlay -o out)
 
 # Pure Python and the bundled wheels: no toolchain.
 extension: venvs

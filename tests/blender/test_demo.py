@@ -9,6 +9,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from zzavatar_addon.blender.keyframes import action_fcurves  # noqa: E402
+from zzavatar_addon.blender.overlay import gpu_problem  # noqa: E402
 from zzavatar_addon.takes.format import read_take  # noqa: E402
 
 from ..conftest import REPO, SAMPLES, shared_file  # noqa: E402
@@ -46,6 +47,12 @@ def test_demo_drives_records_bakes_and_renders(tmp_path):
     rgb = pixels.reshape(-1, 4)[:, :3]
     background = np.median(rgb, axis=0)
     assert (np.abs(rgb - background).sum(axis=1) > 0.1).mean() > 0.05  # the avatars cover the picture
+    picture = tmp_path / "demo_overlay.png"
+    problem = gpu_problem()
+    if problem is None:
+        assert f"drew {picture} (960x360)" in out and picture.stat().st_size > 10000
+    else:   # Blender 4.2: said, and `make demo` draws it with the 5.x venv (tests/test_make_demo.py)
+        assert f"overlay picture not drawn: {problem}" in out and not picture.exists()
 
 
 def test_demo_takes_a_kinect_v2_csv(tmp_path):

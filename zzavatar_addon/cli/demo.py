@@ -12,7 +12,8 @@ from .play import PREVIEW_FRAMES
 def add_parser(subparsers):
     """Add the demo subcommand."""
     p = subparsers.add_parser("demo", help="import the sample avatars, drive them from a take through the live "
-                                           "session, record, bake, save a .blend and a rendered preview")
+                                           "session, record, bake, save a .blend and a rendered preview, and "
+                                           "draw the viewport's overlays (Blender 5.x)")
     p.add_argument("-o", "--output", default="out", metavar="OUTDIR", help="output folder (default: out)")
     p.add_argument("--samples", default=str(SAMPLES), metavar="DIR", help="the sample_assets folder")
     p.add_argument("--take", default=None, metavar="SOURCE",
@@ -111,5 +112,21 @@ def _demo(bpy, samples, output, out, args):
     scene.frame_set((lo + hi) // 2)
     picture = render_still(bpy.context, output / "demo.png", shown)
     print(f"saved {blend}\nrendered preview {files[0]}" + (f" ... ({len(files)} images)" if len(files) > 1 else "")
-          + f"\nrendered {picture}\ndemo took {time.perf_counter() - started:.1f} s", file=out)
+          + f"\nrendered {picture}", file=out)
+    status = max(status, _overlay_picture(bpy, samples, output, out))
+    print(f"demo took {time.perf_counter() - started:.1f} s", file=out)
     return status
+
+
+def _overlay_picture(bpy, samples, output, out):
+    """The viewport's overlays drawn offscreen, on a fresh scene, where this Blender can draw."""
+    from ..blender.overlay import gpu_problem
+    from .overlay import PICTURE, draw_picture
+    problem = gpu_problem()
+    if problem is not None:
+        (output / PICTURE).unlink(missing_ok=True)
+        print(f"overlay picture not drawn: {problem}; `make demo` draws {PICTURE} with the Blender 5.x "
+              f"venv when there is one (python -m zzavatar_addon overlay -o OUTDIR)", file=out)
+        return 0
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    return draw_picture(bpy, samples, output, out)
