@@ -15,7 +15,7 @@ PACKAGE = "zzavatar_addon"
 # package ("" is the package's own __init__); a module belongs to the longest prefix it has.
 LAYERS = (
     ("core",),                           # formats, skeleton maths, errors
-    ("motion", "kinect"),                # samples, solvers, filters; the Kinect v1 USB driver
+    ("motion", "kinect", "prepare"),     # samples, solvers, filters; the Kinect v1 USB driver; mesh to joints
     ("takes", "tracker", "kinect.emulator"),   # takes on disk; depth -> skeleton; the emulated Kinect
     ("sources",),                        # pose sources: files, the Kinect with its tracker
     ("session",),                        # the live session, pipelines from settings, offline solving

@@ -1,0 +1,262 @@
+"""Fit the 25-joint template inside a bare humanoid mesh, from its shape.
+
+In the body's frame (frame.py) the five limb ends are the geodesic extremities seen from the
+belly (limbs.py): the head is the highest near the symmetry plane, the feet the lowest, the
+hands the two others, left and right by their side of the plane. Slices across each limb
+(level sets of the distance from its end) give its axis (their centres) and its thickness
+(their radii): a slice that suddenly grows has reached the trunk (armpit, crotch, shoulders);
+the narrowest slices are the wrist and the neck; the elbow and knee lie halfway along the
+limb, the ankle where the leg's axis rises off the foot. The spine lies on the symmetry plane
+halfway through the trunk's depth. The arms' pose is whatever their slices show.
+"""
+
+import numpy as np
+
+from ..core.errors import ZZError
+from ..core.skeleton import JOINTS, TEMPLATE_PARENTS
+from .frame import find_frame
+from .inside import longest_inside, pulled_inside
+from .limbs import Slices, limb_ends
+from .skin import find_skin
+
+STEP = 0.01             # slices this share of the height apart
+GROWTH = 1.25           # a slice this much wider than 4 slices before has reached the trunk
+BELLY = 0.55            # height share where the geodesic distances start
+FOOT_REACH = 0.2        # feet end below this share of the height
+HEAD_SIDE = 0.1         # the head's end lies this close to the symmetry plane (share of height)
+ACROSS = 0.03           # share of a slice's area across the symmetry plane: the leg has met the other
+LIMB = 0.8              # a limb end reaching this share of the five's median counts as a limb
+HEAD_TOP = 0.85         # the head's end is above this share of the height
+ANKLE = 0.048           # ankle height (share of the body's height)
+OPENNI_JOINTS = ("HEAD", "TORSO", "ROOT", "SHOULDER_LEFT", "ELBOW_LEFT", "HAND_LEFT",
+                 "SHOULDER_RIGHT", "ELBOW_RIGHT", "HAND_RIGHT", "HIP_LEFT", "KNEE_LEFT",
+                 "ANKLE_LEFT", "HIP_RIGHT", "KNEE_RIGHT", "ANKLE_RIGHT")
+
+
+class Fit:
+    """Fitted joints (25, 3) in the file's coordinates, in JOINTS order, with what was found."""
+
+    def __init__(self, joints, frame, skin, ends, notes):
+        self.joints = joints
+        self.frame = frame
+        self.skin = skin
+        self.ends = ends            # {'HEAD': node, 'HAND_LEFT': node, ...}
+        self.notes = notes
+
+    def position(self, name):
+        return self.joints[JOINTS.index(name)]
+
+    def body_joints(self):
+        """The joints in the template frame, in metres (feet on the floor, facing -Z, left at -X)."""
+        return self.frame.to_body(self.joints) * self.frame.unit
+
+
+def fit_mesh(mesh, up="auto", facing="auto", progress=None):
+    """Find the skin, the frame and the 25 joints of a humanoid mesh; ZZError when it is not one."""
+    say = progress or (lambda text: None)
+    say("finding the skin")
+    skin = find_skin(mesh)
+    graph = skin.graph
+    say(f"finding the frame ({graph.n} surface nodes)")
+    frame = find_frame(graph.points, graph.area, up, facing)
+    say("finding the limbs")
+    tri = frame.to_body(mesh.vertices)[mesh.triangles[skin.keep_tris]]
+    joints, ends, notes = fit_joints(graph, frame.to_body(graph.points), frame.height, tri)
+    return Fit(frame.to_file(joints), frame, skin, ends, frame.found + notes)
+
+
+def fit_joints(graph, points, height, tri=None):
+    """The 25 joints (body frame) from the surface graph with node `points` in the body frame and
+    the skin's triangles `tri` (T, 3, 3) there."""
+    h = height
+    start = int(np.argmin(((points - np.array([0.0, BELLY * h, 0.0])) ** 2).sum(1)))
+    _, found = limb_ends(graph, points, h, start)
+    ends = _name_ends(found, points, h)
+    step = STEP * h
+    j = {}
+    notes = []
+    for side, sign in (("LEFT", -1.0), ("RIGHT", 1.0)):
+        node, _, field = ends["HAND_" + side]
+        _arm(j, side, points, graph.area, field, node, h, step, notes)
+        node, _, field = ends["FOOT_" + side]
+        _leg(j, side, points, graph.area, field, node, h, step, notes)
+    node, _, field = ends["HEAD"]
+    _head(j, points, graph.area, field, h, step, tri)
+    _spine(j, points, h, tri)
+    if tri is not None:
+        for name in JOINTS:
+            parent = TEMPLATE_PARENTS[name]
+            if parent is not None:
+                j[name] = pulled_inside(j[name], j[parent], tri)
+    joints = np.array([j[name] for name in JOINTS])
+    arm = np.degrees(np.arctan2(-(j["ELBOW_LEFT"][1] - j["SHOULDER_LEFT"][1]),
+                                abs(j["ELBOW_LEFT"][0] - j["SHOULDER_LEFT"][0])))
+    notes.append(f"arms {arm:.0f} degrees below horizontal ({'T' if arm < 20 else 'A' if arm < 60 else 'down'}-pose)")
+    return joints, {k: v[0] for k, v in ends.items()}, notes
+
+
+def _name_ends(found, points, h):
+    """Head, hands and feet among the limb ends; ZZError when they are not a humanoid's."""
+    if len(found) < 5:
+        raise ZZError(f"not a humanoid: {len(found)} limb end{'s' if len(found) != 1 else ''} found "
+                      "(a head, two hands and two feet are needed)")
+    pos = {v: points[v] for v, _, _ in found}
+    low = [e for e in found if pos[e[0]][1] < FOOT_REACH * h]
+    feet = {}
+    for side, sign in (("LEFT", -1.0), ("RIGHT", 1.0)):
+        mine = [e for e in low if pos[e[0]][0] * sign > 0]
+        if not mine:
+            raise ZZError(f"not a humanoid standing upright: no {side.lower()} foot at the bottom of the mesh")
+        feet["FOOT_" + side] = min(mine, key=lambda e: pos[e[0]][1])
+    if len(low) > 3:
+        raise ZZError(f"not a humanoid: {len(low)} limbs reach the floor (two feet expected)")
+    rest = [e for e in found if e not in feet.values()]
+    middle = [e for e in rest if abs(pos[e[0]][0]) < HEAD_SIDE * h]
+    if not middle:
+        raise ZZError("not a humanoid: no head found on the symmetry plane")
+    head = max(middle, key=lambda e: pos[e[0]][1])
+    rest = [e for e in rest if e is not head]
+    named = dict(feet, HEAD=head)
+    for side, sign in (("LEFT", -1.0), ("RIGHT", 1.0)):
+        mine = [e for e in rest if pos[e[0]][0] * sign > 0 and pos[e[0]][1] >= FOOT_REACH * h]
+        if not mine:
+            raise ZZError(f"not a humanoid: no {side.lower()} hand found")
+        named["HAND_" + side] = max(mine, key=lambda e: e[1])
+    typical = np.median([e[1] for e in named.values()])
+    limbs = [e for e in found if e[1] > LIMB * typical]
+    if len(limbs) > 5:
+        raise ZZError(f"not a humanoid: {len(limbs)} limbs of about the same reach (five expected: "
+                      "a head, two arms, two legs)")
+    if pos[head[0]][1] < HEAD_TOP * h:
+        raise ZZError("not a humanoid standing upright: the head is not at the top")
+    return named
+
+
+def _reach(sl, first, h):
+    """The last slice before the limb joins the trunk (its slice grows by GROWTH within 4 slices)."""
+    k = first
+    while k + 4 < len(sl.radius):
+        if sl.empty[k + 4] or sl.radius[k + 4] > GROWTH * sl.radius[k]:
+            return k + 3
+        k += 1
+    return k
+
+
+def _at(sl, distance):
+    """The slice centre at a distance from the limb end (interpolated)."""
+    x = distance / sl.step - 0.5
+    k = int(np.clip(np.floor(x), 0, len(sl.centre) - 2))
+    f = float(np.clip(x - k, 0.0, 1.0))
+    a, b = sl.centre[k], sl.centre[k + 1]
+    if sl.empty[k]:
+        return b
+    if sl.empty[k + 1]:
+        return a
+    return a + f * (b - a)
+
+
+def _arm(j, side, points, area, field, tip, h, step, notes):
+    sl = Slices(points, area, field, step, 0.8 * h)
+    last = _reach(sl, int(0.2 * h / step), h)
+    length = sl.distance[last]
+    lo, hi = int(0.2 * last), max(int(0.45 * last), int(0.2 * last) + 2)
+    radius = np.where(sl.empty, np.inf, sl.radius)
+    wrist = lo + int(np.argmin(radius[lo:hi]))
+    end = sl.centre[last]
+    direction = end - sl.centre[(last + wrist) // 2]
+    direction /= np.linalg.norm(direction) + 1e-300
+    r = sl.radius[last]
+    down = max(0.0, -direction[1])       # the arm points down from the shoulder by this sine
+    shoulder = end + direction * 0.5 * r + np.array([0.0, 0.5 * r * down, 0.0])
+    wrist_d = sl.distance[wrist]
+    j["SHOULDER_" + side] = shoulder
+    j["ELBOW_" + side] = _at(sl, 0.5 * (wrist_d + length))
+    j["WRIST_" + side] = sl.centre[wrist]
+    j["HAND_" + side] = _at(sl, 0.85 * wrist_d)
+    j["INDEX_" + side] = _at(sl, 0.5 * step)
+    j["THUMB_" + side] = _thumb(points, field, wrist_d, sl.centre[wrist], points[tip], side)
+
+
+def _thumb(points, field, wrist_d, wrist, tip, side):
+    """The hand's point farthest from its axis on the front and inner side, in its outer half."""
+    hand = np.flatnonzero((field < 0.6 * wrist_d) & (field > 0.15 * wrist_d))
+    if len(hand) == 0:
+        return 0.5 * (wrist + tip)
+    axis = (tip - wrist) / (np.linalg.norm(tip - wrist) + 1e-300)
+    off = points[hand] - wrist
+    perp = off - np.outer(off @ axis, axis)
+    inward = np.array([1.0 if side == "LEFT" else -1.0, 0.0, -1.0]) / np.sqrt(2.0)
+    best = points[hand[int(np.argmax(perp @ inward))]]
+    # the centre of the thumb's tip, inside it (the point found is on its skin)
+    cap = hand[np.linalg.norm(points[hand] - best, axis=1) < 0.2 * np.linalg.norm(best - wrist)]
+    return points[cap].mean(0) if len(cap) else best
+
+
+def _leg(j, side, points, area, field, tip, h, step, notes):
+    sl = Slices(points, area, field, step, 0.9 * h, side=-1.0 if side == "LEFT" else 1.0)
+    # the leg ends where its slices reach the other leg, across the symmetry plane
+    over = np.flatnonzero(sl.across[int(0.3 * h / step):] > ACROSS)
+    last = int(0.3 * h / step) + (int(over[0]) - 1 if len(over) else len(sl.across) - 1)
+    top = sl.centre[last]
+    r = sl.radius[last]
+    hip = top + np.array([0.0, 0.8 * r, 0.0])
+    heights = np.where(sl.empty, -np.inf, sl.centre[:, 1])
+    rising = np.flatnonzero(heights[:last] >= ANKLE * h)
+    ankle_k = int(rising[0]) if len(rising) else last // 8
+    ankle_d = sl.distance[ankle_k]
+    if ankle_k > 0 and not sl.empty[ankle_k - 1]:
+        y0, y1 = sl.centre[ankle_k - 1, 1], sl.centre[ankle_k, 1]
+        f = np.clip((ANKLE * h - y0) / max(y1 - y0, 1e-12), 0.0, 1.0)
+        ankle_d = sl.distance[ankle_k - 1] + f * step
+    j["HIP_" + side] = hip
+    j["ANKLE_" + side] = _at(sl, ankle_d)
+    j["KNEE_" + side] = _at(sl, 0.5 * (ankle_d + sl.distance[last]))
+    j["FOOT_" + side] = _at(sl, 1.5 * step)
+
+
+def _head(j, points, area, field, h, step, tri):
+    """Neck at the narrowest slice below the head's widest, head halfway from there to the crown."""
+    sl = Slices(points, area, field, step, 0.4 * h)
+    radius = np.where(sl.empty, np.nan, sl.radius)
+    first = int(0.12 * h / step)
+    widest = int(np.nanargmax(radius[:first]))
+    low = np.inf
+    neck = widest
+    for k in range(widest, len(radius)):
+        if np.isnan(radius[k]):
+            continue
+        if radius[k] > 1.5 * low:
+            break
+        if radius[k] < low:
+            low, neck = radius[k], k
+    # the slices across a neck slant (the chin is further from the crown than the nape): the neck
+    # and the head joints go halfway through the body's depth at those slices' heights
+    neck_y = sl.centre[neck, 1]
+    head_y = 0.5 * (sl.centre[0, 1] + neck_y)
+    j["NECK"] = np.array([0.0, neck_y, _mid_depth(points, neck_y, h, tri)])
+    j["HEAD"] = np.array([0.0, head_y, _mid_depth(points, head_y, h, tri)])
+
+
+def _spine(j, points, h, tri):
+    hips = 0.5 * (j["HIP_LEFT"] + j["HIP_RIGHT"])
+    shoulders = 0.5 * (j["SHOULDER_LEFT"] + j["SHOULDER_RIGHT"])
+    waist_y = hips[1] - 0.015 * h
+    torso_y = shoulders[1] - 0.01 * h
+    j["WAIST"] = np.array([0.0, waist_y, _mid_depth(points, waist_y, h, tri)])
+    j["TORSO"] = np.array([0.0, torso_y, _mid_depth(points, torso_y, h, tri)])
+    root_y = waist_y + 0.41 * (torso_y - waist_y)
+    j["ROOT"] = np.array([0.0, root_y, _mid_depth(points, root_y, h, tri)])
+
+
+def _mid_depth(points, y, h, tri=None):
+    """Halfway through the body's depth on the symmetry plane at height y: along the longest stretch
+    inside the mesh of the line there from front to back (when the triangles are given)."""
+    if tri is not None:
+        mid = longest_inside(np.array([0.0, y, 0.0]), np.array([0.0, 0.0, 1.0]), tri)
+        if mid is not None:
+            return float(mid[2])
+    near = (np.abs(points[:, 1] - y) < 0.015 * h) & (np.abs(points[:, 0]) < 0.04 * h)
+    if not near.any():
+        return 0.0
+    z = points[near, 2]
+    return 0.5 * (float(z.min()) + float(z.max()))
