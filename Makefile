@@ -11,7 +11,7 @@ VENVS := $(if $(PY311),$(VENV_OLD)) $(if $(PY313),$(VENV_NEW))
 DEMO_PY := $(firstword $(VENVS))
 PYCORE := $(or $(PY311),$(PY313))
 
-.PHONY: demo test extension bench venvs clean check-pythons
+.PHONY: demo rigs-demo test extension bench venvs clean check-pythons
 
 check-pythons:
 	@if [ -z "$(PY311)" ]; then echo "WARNING: Python 3.11 not found (PATH, then pyenv): Blender 4.2 LTS is NOT tested"; fi
@@ -69,3 +69,12 @@ bench: venvs
 
 clean:
 	rm -rf .venv build dist out
+
+# A Workbench still of each rigged character in ../shared/data/rigs mid-wave (CMU 13_26), in out/rigs/.
+rigs-demo: venvs
+	@for r in ../shared/data/rigs/metarig_male_base_mesh.glb ../shared/data/rigs/kaykit_manny/*.gltf \
+	          ../shared/data/rigs/vrm1_debug_robot.vrm ../shared/data/rigs/makehuman_cmu_rig.dae; do \
+	  n=$$(basename $${r%.*}); \
+	  $(DEMO_PY)/bin/python -m zzavatar_addon retarget ../shared/data/bvh/cmu_13_26_wave.bvh --rig $$r \
+	    -o out/rigs/$$n --render --render-frame 0.4 2>&1 | grep -E '^(error|/|\.\.)' || true; \
+	done

@@ -3,7 +3,7 @@
 import argparse
 import sys
 
-from .cli import convert, demo, overlay, play
+from .cli import convert, demo, overlay, play, retarget
 from .core.errors import ZZError, report_error
 from .kinect import cli as kinect_cli
 
@@ -17,6 +17,7 @@ def build_parser():
     demo.add_parser(sub)
     play.add_parser(sub)
     overlay.add_parser(sub)
+    retarget.add_parser(sub)
     kinect_cli.add_parser(sub)
     return parser
 

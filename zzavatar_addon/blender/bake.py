@@ -30,8 +30,9 @@ from ..core.errors import ZZError
 from ..core.rig import Rig, posed_rig_to_bvh
 from ..motion import quaternions as qt
 from ..motion.pose import pose_bone_values
+from ..motion.rig_avatar import leg_scale
 from ..session import catalog, offline
-from .driver import AvatarDriver
+from .rig_driver import RigDriver, driver_for
 from .keyframes import INTERPOLATIONS, action_pose, new_action, punch_in, scene_rate
 
 RESAMPLED = 0.85    # of the progress: the take solved and resampled to frames; keying takes the rest
@@ -39,12 +40,18 @@ RESAMPLED = 0.85    # of the progress: the take solved and resampled to frames; 
 
 def solve_take(armature, take, *, solver=catalog.DEFAULT_SOLVER, filters=None, zero_phase=False, user_id=None,
                facing=catalog.DEFAULT_FACING, progress=None, per_sample=False):
-    """Timestamps (N,), pose-bone quaternions (N, B, 4), locations (N, B, 3) and the AvatarDriver of a
-    take on an armature (offline.solve_take on the armature's skeleton, then the driver's conversion)."""
-    driver = AvatarDriver(armature)
-    times, local, translation = offline.solve_take(take, driver.skeleton, solver=solver, filters=filters,
+    """Timestamps (N,), pose-bone quaternions (N, B, 4), locations (N, B, 3) and the driver (AvatarDriver or
+    RigDriver) of a take on an armature (offline.solve_take on the armature's skeleton, then the driver's conversion)."""
+    driver = driver_for(armature)
+    motion = offline.motion_of(take)
+    times, local, translation = offline.solve_take(motion, driver.skeleton, solver=solver, filters=filters,
                                                    zero_phase=zero_phase, user_id=user_id, facing=facing,
                                                    progress=progress, per_sample=per_sample)
+    if isinstance(driver, RigDriver):
+        # The root's travel scaled by the rig's hip height over the source's.
+        driver.translation_scale = leg_scale(driver.avatar, np.asarray(motion.positions, dtype=np.float64))
+        quats, locs = driver.values(local, translation)
+        return times, quats, locs, driver
     quats, locs, driver.origin = pose_bone_values(local, translation, driver.order, driver.rest, driver.roots,
                                                   driver.origin, driver.follow)
     return times, quats, locs, driver
@@ -80,7 +87,8 @@ def bake_take(armature, take, *, scene, solver=catalog.DEFAULT_SOLVER, filters=N
         action = punch_in(armature, punch, driver.names, frames, q, loc, driver.roots, interpolation)
     else:
         action = new_action(armature, name or getattr(motion, "name", None) or "Take", driver.names, frames,
-                            q, loc, driver.roots, interpolation, assign=replace)
+                            q, loc, driver.roots, interpolation, assign=replace,
+                            keep_modes=isinstance(driver, RigDriver))
     report(1.0)
     return action
 

@@ -56,7 +56,7 @@ def action_fcurves(action, obj=None):
 
 
 def new_action(obj, name, names, frames, quats, locations=None, located=None, interpolation="LINEAR",
-               assign=True):
+               assign=True, keep_modes=False):
     """A new Action keying the pose bones `names` of obj: quaternions (F, B, 4) w-first on every
     bone, locations (F, B, 3) on the bones `located` (B,) bool marks (default: none), at frames (F,).
 
@@ -66,7 +66,8 @@ def new_action(obj, name, names, frames, quats, locations=None, located=None, in
     action = bpy.data.actions.new(name)
     if "id_root" in action.bl_rna.properties:
         action.id_root = "OBJECT"
-    slot = write_pose(action, obj, names, frames, qt.continuous(quats, axis=0), locations, located, interpolation)
+    slot = write_pose(action, obj, names, frames, qt.continuous(quats, axis=0), locations, located, interpolation,
+                      keep_modes=keep_modes)
     if assign:
         anim = obj.animation_data or obj.animation_data_create()
         anim.action = action
@@ -111,8 +112,21 @@ def _checked(obj, names, frames, quats, locations, located, interpolation):
     return frames, quats, locations, located
 
 
-def write_pose(action, obj, names, frames, quats, locations, located, interpolation, punch=None):
+def _rotation_channel(quat_path, mode, quats):
+    """The data path and values (C, F) of a bone's rotation in its own mode, from quaternions (F, 4)."""
+    from ..motion.rig_avatar import axis_angle_values, euler_values
+    if mode == "QUATERNION":
+        return quat_path, quats.T
+    base = quat_path[:-len("rotation_quaternion")]
+    if mode == "AXIS_ANGLE":
+        return base + "rotation_axis_angle", axis_angle_values(quats).T
+    return base + "rotation_euler", np.unwrap(euler_values(quats[:, None], [mode])[:, 0], axis=0).T
+
+
+def write_pose(action, obj, names, frames, quats, locations, located, interpolation, punch=None,
+               keep_modes=False):
     """Key rotation_quaternion of every bone and location of the located ones; returns the slot.
+    keep_modes: bones in an Euler or axis-angle mode keep it and get those channels keyed (not with punch).
 
     punch=None: the channels must be new or empty, keyed in bulk by fill_keys. punch=(a, b): for
     every channel the keys on frames a..b are replaced by these and those outside are kept
@@ -121,13 +135,17 @@ def write_pose(action, obj, names, frames, quats, locations, located, interpolat
     interpolation into them stays short."""
     fcurves, groups, slot = channels(action, obj, create=True)
     rot_paths, loc_paths = _paths(names)
-    for name in names:
-        obj.pose.bones[name].rotation_mode = "QUATERNION"
+    modes = [obj.pose.bones[name].rotation_mode for name in names]
+    if punch is not None or not keep_modes:
+        for name in names:
+            obj.pose.bones[name].rotation_mode = "QUATERNION"
+        modes = ["QUATERNION"] * len(names)
     if punch is None:   # every F-curve first, then every key
         curves, values = [], []
         for k, name in enumerate(names):
-            curves += [_fcurve(fcurves, groups, rot_paths[k], i, name) for i in range(4)]
-            values.append(quats[:, k].T)
+            path, value = _rotation_channel(rot_paths[k], modes[k], quats[:, k])
+            curves += [_fcurve(fcurves, groups, path, i, name) for i in range(len(value))]
+            values.append(value)
             if located[k]:
                 curves += [_fcurve(fcurves, groups, loc_paths[k], i, name) for i in range(3)]
                 values.append(locations[:, k].T)

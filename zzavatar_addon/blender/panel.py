@@ -4,6 +4,7 @@ import bpy
 
 from ..session import catalog
 from . import runtime
+from .rig_ops import draw_bone_map
 
 
 class _Panel:
@@ -90,6 +91,8 @@ class ZZAVATAR_PT_avatars(_Panel, bpy.types.Panel):
         sub = row.row()
         sub.active = s.use_threshold
         sub.prop(s, "threshold", text="")
+        layout.label(text="Bone Map")
+        draw_bone_map(layout, obj)
 
 
 class ZZAVATAR_PT_takes(_Panel, bpy.types.Panel):

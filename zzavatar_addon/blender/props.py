@@ -18,6 +18,15 @@ SOURCE_ITEMS = (
 # No update/poll/get callbacks here: Blender 4.2's bpy module crashes at exit when a
 # property holds a Python callback. The running session polls the settings instead.
 
+class ZZAVATAR_PG_bone(bpy.types.PropertyGroup):
+    """One template joint of a rig's bone map (name: the joint) and the bone that starts there."""
+
+    bone: bpy.props.StringProperty(name="Bone", description="The armature's bone at this template joint")
+    confidence: bpy.props.FloatProperty(name="Confidence", min=0.0, max=1.0,
+                                        description="How sure the automatic map was (1: a name or the VRM map)")
+    how: bpy.props.StringProperty(name="Found By", description="What found the bone: VRM map, name, structure")
+
+
 class ZZAVATAR_PG_object(bpy.types.PropertyGroup):
     """ZZavatar settings of an avatar's armature object."""
 
@@ -39,6 +48,8 @@ class ZZAVATAR_PG_object(bpy.types.PropertyGroup):
     facing: bpy.props.EnumProperty(name="Facing", items=FACING_ITEMS, default=catalog.DEFAULT_FACING)
     follow_position: bpy.props.BoolProperty(name="Follow Position", default=True,
                                             description="Move the avatar with the user's torso")
+    bone_map: bpy.props.CollectionProperty(type=ZZAVATAR_PG_bone, name="Bone Map",
+                                           description="Template joint to bone, for a rig made elsewhere")
 
 
 def _property(param):
@@ -109,7 +120,7 @@ class ZZAVATAR_PG_scene(bpy.types.PropertyGroup):
 
 
 # Property groups hold no methods either: Blender 4.2's bpy module also crashes at exit then.
-CLASSES = (ZZAVATAR_PG_object, ZZAVATAR_PG_take, ZZAVATAR_PG_scene)
+CLASSES = (ZZAVATAR_PG_bone, ZZAVATAR_PG_object, ZZAVATAR_PG_take, ZZAVATAR_PG_scene)
 
 
 def register_properties():

@@ -2,9 +2,9 @@
 
 import bpy
 
-from . import io_operators, panel, preferences, props, runtime, session_ops, takes_ops
+from . import io_operators, panel, preferences, props, rig_ops, runtime, session_ops, takes_ops
 
-MODULES = (props, preferences, io_operators, session_ops, takes_ops, panel)
+MODULES = (props, preferences, io_operators, rig_ops, session_ops, takes_ops, panel)
 
 
 def _classes():
@@ -21,7 +21,7 @@ def register():
     for cls in _classes():
         bpy.utils.register_class(cls)
     props.register_properties()
-    for menu, draw in io_operators.MENUS:
+    for menu, draw in io_operators.MENUS + rig_ops.MENUS:
         menu.append(draw)
     runtime.register_handlers()
     takes_ops.register_handlers()
@@ -31,7 +31,7 @@ def unregister():
     """Undo register() in reverse: the session stops and its callbacks go first."""
     takes_ops.unregister_handlers()
     runtime.unregister_handlers()
-    for menu, draw in reversed(io_operators.MENUS):
+    for menu, draw in reversed(io_operators.MENUS + rig_ops.MENUS):
         menu.remove(draw)
     props.unregister_properties()
     for cls in reversed(_classes()):

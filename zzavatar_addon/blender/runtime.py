@@ -15,7 +15,7 @@ from ..core.errors import ZZError
 from ..session.live import DrivenAvatar, LiveSession
 from ..session.settings import build_pipeline, pipeline_settings, update_pipeline
 from . import overlay
-from .driver import AvatarDriver
+from .rig_driver import driver_for
 
 ADDON = __package__.rpartition(".")[0]
 CALIBRATION_SAMPLES = 30      # the user's last second at 30 fps is their stance
@@ -74,7 +74,7 @@ def start(context, source=None):
     session = LiveSession(source, clock=source.clock)
     drivers = {}
     for obj in armatures:
-        driver = AvatarDriver(obj)
+        driver = driver_for(obj)
         driver.follow = obj.zzavatar.follow_position
         pipeline = build_pipeline(driver.skeleton, **pipeline_settings(obj.zzavatar))
         uid = obj.zzavatar.user_id

@@ -202,7 +202,7 @@ class ZZAVATAR_OT_bake_take(_NeedsTake, bpy.types.Operator):
         from ..session.settings import build_pipeline
         from ..takes.format import read_take
         from .bake import bake_take
-        from .driver import armature_skeleton
+        from .rig_driver import driver_for
         item = _active_take(context)
         armatures = runtime.driven_armatures(context.scene)
         if not armatures:
@@ -215,7 +215,7 @@ class ZZAVATAR_OT_bake_take(_NeedsTake, bpy.types.Operator):
         try:
             take = read_take(item.path)
             for k, arm in enumerate(armatures):
-                pipeline = build_pipeline(armature_skeleton(arm), **pipeline_settings(arm.zzavatar))
+                pipeline = build_pipeline(driver_for(arm).skeleton, **pipeline_settings(arm.zzavatar))
                 uid = arm.zzavatar.user_id
                 bake_take(arm, take, scene=context.scene, solver=pipeline, zero_phase=self.zero_phase,
                           interpolation=context.scene.zzavatar.interpolation, name=item.name,

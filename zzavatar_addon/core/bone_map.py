@@ -206,6 +206,7 @@ def _spine_from_limbs(rig, named):
     if chest is not None:
         out["TORSO"] = _deform_twin(rig, chest, named.get("TORSO"))
     if waist is not None and chest is not None:
+        waist, chest = out["WAIST"], out["TORSO"]
         path = _ancestry(rig, chest)
         if waist in path:
             spine = path[:path.index(waist)][::-1]

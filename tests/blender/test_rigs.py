@@ -1,0 +1,242 @@
+"""Rigs made elsewhere as avatars: imported through Blender's importers, mapped, baked with CMU motion and measured
+from Blender's evaluated pose; bad input refused with the scene unchanged."""
+
+import json
+
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+from zzavatar_addon.blender.bake import bake_take  # noqa: E402
+from zzavatar_addon.blender.character import import_character  # noqa: E402
+from zzavatar_addon.blender.rig_driver import driver_for, make_rig_avatar, stored_map  # noqa: E402
+from zzavatar_addon.core.errors import ZZError  # noqa: E402
+from zzavatar_addon.core.skeleton import INDEX, z_up_to_y_up  # noqa: E402
+from zzavatar_addon.motion.rig_avatar import LIMBS, leg_scale  # noqa: E402
+from zzavatar_addon.session import offline  # noqa: E402
+from zzavatar_addon.takes import timing  # noqa: E402
+
+from ..conftest import shared_file  # noqa: E402
+from .conftest import datablock_counts  # noqa: E402
+
+RIGS = {"metarig": ("rigs", "metarig_male_base_mesh.glb"), "kaykit": ("rigs", "kaykit_manny"),
+        "vrm": ("rigs", "vrm1_debug_robot.vrm"), "makehuman": ("rigs", "makehuman_cmu_rig.dae")}
+MOTIONS = {"wave": "cmu_13_26_wave.bvh", "walk": "cmu_12_01_walk.bvh"}
+RATE = 30
+FIGURES = {}     # (rig, motion) -> figures, printed at the end of the module
+
+
+def rig_path(which):
+    path = shared_file(*RIGS[which])
+    if path.is_dir():
+        path = next(path.glob("*.gltf"))
+    if path.suffix == ".dae" and bpy.app.version >= (5, 0, 0):
+        pytest.skip("Collada import was removed in Blender 5.0")
+    return path
+
+
+# Where each template joint of a limb sits on the rig: the bone carrying it and whether it is the bone's head.
+def _carrier(avatar, joint):
+    m = avatar.map
+    if joint == "TORSO":
+        return m.get("NECK", m.get("TORSO"))
+    if joint == "NECK":
+        return m.get("HEAD", m.get("NECK"))
+    return m[joint]
+
+
+def _posed_points(arm, avatar, joints):
+    """Armature-space posed positions of template joints, from Blender's evaluated pose bones."""
+    out = {}
+    rest_pts = avatar._points()
+    for j in joints:
+        b = _carrier(avatar, j)
+        pb = arm.pose.bones[avatar.names[b]]
+        posed = np.array(pb.matrix)
+        rest = np.array(pb.bone.matrix_local)
+        p = np.append(rest_pts[INDEX[j]], 1.0)
+        out[j] = (posed @ np.linalg.inv(rest) @ p)[:3]
+    return out
+
+
+def measure(arm, motion_path, scene, step=2):
+    """Limb direction errors (degrees) per limb, the hips path error (fraction of the path) and mesh motion."""
+    driver = driver_for(arm)
+    avatar = driver.avatar
+    motion = offline.motion_of(motion_path)
+    times = np.asarray(motion.timestamps)
+    pos = np.asarray(motion.positions).reshape(len(times), -1, 3)
+    frames, ftimes = timing.frame_grid(times, RATE, scene.frame_start)
+    joints = sorted({j for _, a, b in LIMBS for j in (a, b)})
+    # A limb counts where the rig has its bone (a rig without a neck bone has no neck to measure).
+    limbs = [limb for limb in LIMBS if limb[0] != "neck" or "NECK" in avatar.map]
+    errors = {name: [] for name, _, _ in limbs}
+    hips, src_root = [], []
+    meshes = [o for o in bpy.data.objects if o.type == "MESH" and o.find_armature() is arm]
+    verts = []
+    scale = leg_scale(avatar, pos)
+    for k in range(0, len(frames), step):
+        scene.frame_set(int(frames[k]))
+        src = np.array([[np.interp(ftimes[k], times, pos[:, j, c]) for c in range(3)] for j in range(pos.shape[1])])
+        pts = _posed_points(arm, avatar, joints)
+        for name, a, b in limbs:
+            d = z_up_to_y_up(avatar.facing @ (pts[b] - pts[a]))
+            e = src[INDEX[b]] - src[INDEX[a]]
+            cos = np.dot(d, e) / (np.linalg.norm(d) * np.linalg.norm(e))
+            errors[name].append(np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+        top = arm.pose.bones[avatar.names[avatar.top]]
+        hips.append(z_up_to_y_up(avatar.facing @ np.array(top.head)))
+        src_root.append(src[INDEX["ROOT"]])
+        if meshes and k in (0, (len(frames) // 2) // step * step):
+            dg = bpy.context.evaluated_depsgraph_get()
+            ev = meshes[0].evaluated_get(dg)
+            verts.append(np.array([tuple(v.co) for v in ev.data.vertices]))
+    hips = np.array(hips) - hips[0]
+    path = (np.array(src_root) - src_root[0]) * scale
+    length = max(float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()), 1e-9)
+    moved = float(np.abs(verts[1] - verts[0]).max()) if len(verts) == 2 else None
+    return errors, float(np.abs(hips - path).max() / max(length, avatar.height * 0.05)), moved
+
+
+@pytest.mark.parametrize("motion", sorted(MOTIONS))
+@pytest.mark.parametrize("which", sorted(RIGS))
+def test_bake_follows_the_source(which, motion):
+    scene = bpy.context.scene
+    scene.render.fps = RATE
+    arm, bone_map = import_character(bpy.context, rig_path(which))
+    rest_modes = [pb.rotation_mode for pb in arm.pose.bones]
+    rest_local = {b.name: (tuple(b.head_local), tuple(b.tail_local)) for b in arm.data.bones}
+    source = shared_file("bvh", MOTIONS[motion])
+    action = bake_take(arm, source, scene=scene)
+    assert arm.animation_data.action is action
+    errors, hips, moved = measure(arm, source, scene)
+    every = np.concatenate(list(errors.values()))
+    FIGURES[(which, motion, bpy.app.version_string)] = (float(np.median(every)), float(np.percentile(every, 95)),
+                                                        hips, moved)
+    print(f"\n{which} {motion} Blender {bpy.app.version_string}: limb error median {np.median(every):.3f} "
+          f"p95 {np.percentile(every, 95):.3f} deg, hips path {100 * hips:.2f}% of the path, mesh moved {moved}")
+    for name, v in errors.items():
+        assert np.median(v) < 2.0 and np.percentile(v, 95) < 5.0, name
+    assert hips < 0.05
+    if which != "vrm":             # the VRM robot is not skinned
+        assert moved is not None and moved > 0.05 * driver_for(arm).avatar.height
+    # Nothing of the character changed: its rest bones and rotation modes are the file's.
+    assert [pb.rotation_mode for pb in arm.pose.bones] == rest_modes
+    assert {b.name: (tuple(b.head_local), tuple(b.tail_local)) for b in arm.data.bones} == rest_local
+
+
+def test_euler_bones_are_driven_in_their_own_mode():
+    scene = bpy.context.scene
+    scene.render.fps = RATE
+    arm, _ = import_character(bpy.context, rig_path("kaykit"))
+    for pb in arm.pose.bones:
+        pb.rotation_mode = "YXZ" if "arm" in pb.name else "QUATERNION"
+    source = shared_file("bvh", MOTIONS["wave"])
+    bake_take(arm, source, scene=scene)
+    assert arm.pose.bones["upperarm.l"].rotation_mode == "YXZ"
+    paths = {c.data_path for c in arm.animation_data.action.fcurves} if hasattr(
+        arm.animation_data.action, "fcurves") else set()
+    errors, _, _ = measure(arm, source, scene, step=6)
+    for name in ("upper_arm.L", "forearm.L", "upper_arm.R", "forearm.R"):
+        assert np.percentile(errors[name], 95) < 5.0, name
+    if paths:
+        assert 'pose.bones["upperarm.l"].rotation_euler' in paths
+
+
+def test_map_is_stored_edited_and_saved_as_preset(tmp_path):
+    arm, bone_map = import_character(bpy.context, rig_path("metarig"))
+    assert stored_map(arm).bones == bone_map.bones
+    # Edited with the picker: the neck moved to another bone, kept on the object.
+    item = next(i for i in arm.zzavatar.bone_map if i.name == "NECK")
+    item.bone = "spine.003"
+    assert stored_map(arm).bones["NECK"] == "spine.003"
+    path = tmp_path / "metarig.json"
+    bpy.ops.zzavatar.save_bone_map(filepath=str(path))
+    assert json.loads(path.read_text())["bones"]["NECK"] == "spine.003"
+    item.bone = "spine.004"
+    assert bpy.ops.zzavatar.load_bone_map(filepath=str(path)) == {"FINISHED"}
+    assert stored_map(arm).bones["NECK"] == "spine.003"
+    blend = tmp_path / "saved.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    bpy.ops.wm.open_mainfile(filepath=str(blend))
+    arm = next(o for o in bpy.data.objects if o.type == "ARMATURE")
+    assert stored_map(arm).bones["NECK"] == "spine.003"
+
+
+def _chain_armature(name, n):
+    data = bpy.data.armatures.new(name)
+    obj = bpy.data.objects.new(name, data)
+    bpy.context.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode="EDIT")
+    prev = None
+    for i in range(n):
+        eb = data.edit_bones.new(f"Bone.{i:03d}")
+        eb.head, eb.tail = (0, 0, 0.3 * i), (0, 0, 0.3 * (i + 1))
+        eb.parent = prev
+        prev = eb
+    bpy.ops.object.mode_set(mode="OBJECT")
+    return obj
+
+
+def test_bad_input_one_line_and_scene_unchanged(tmp_path):
+    chain = _chain_armature("chain", 4)
+    for o in bpy.context.view_layer.objects:
+        o.select_set(o is chain)
+    before = datablock_counts()
+    with pytest.raises(RuntimeError, match="no humanoid structure"):
+        bpy.ops.zzavatar.make_rig_avatar()
+    assert not len(chain.zzavatar.bone_map)
+    other = _chain_armature("other", 3)
+    chain.select_set(True)
+    other.select_set(True)
+    with pytest.raises(RuntimeError, match="2 armatures are selected"):
+        bpy.ops.zzavatar.make_rig_avatar()
+    before = datablock_counts()
+    for bad, message in ((tmp_path / "missing.glb", "no such file"), (tmp_path / "notes.txt", "not a character")):
+        if bad.suffix == ".txt":
+            bad.write_text("hello")
+        with pytest.raises(ZZError, match=message):
+            import_character(bpy.context, bad)
+    empty = tmp_path / "empty.gltf"
+    empty.write_text(json.dumps({"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}],
+                                 "nodes": [{"name": "lamp"}]}))
+    with pytest.raises(ZZError, match="no armature"):
+        import_character(bpy.context, empty)
+    assert datablock_counts() == before
+    preset = tmp_path / "bad.json"
+    preset.write_text(json.dumps({"format": "zzavatar-bone-map", "bones": {"HEAD": "no_such_bone"}}))
+    for o in bpy.context.view_layer.objects:
+        o.select_set(o is chain)
+    with pytest.raises(RuntimeError, match="no bone HEAD: 'no_such_bone'"):
+        bpy.ops.zzavatar.load_bone_map(filepath=str(preset))
+
+
+def test_rigify_rig_is_mapped():
+    try:
+        import rigify
+    except ImportError:
+        pytest.skip("Rigify is not importable in this bpy module")
+    if "rigify" not in bpy.context.preferences.addons:
+        bpy.context.preferences.addons.new().module = "rigify"
+        try:
+            rigify.register()
+        except ValueError:
+            pass
+    bpy.ops.object.armature_human_metarig_add()
+    bpy.ops.pose.rigify_generate()
+    rig = next(o for o in bpy.data.objects if o.type == "ARMATURE" and o.name == "rig")
+    from zzavatar_addon.blender.rig_driver import armature_rig
+    from zzavatar_addon.core.bone_map import auto_map
+    r, _, _ = armature_rig(rig)
+    bone_map = auto_map(r, deform=[rig.data.bones[n].use_deform for n in r.names])
+    # Rigify's head deform bone is DEF-spine.006: neither its name nor (among 700 control and mechanism
+    # bones) the structure says head, so it is left to the picker; the other 14 are found.
+    assert "HEAD" not in bone_map.bones or bone_map.bones["HEAD"] == "DEF-spine.006"
+    want = {"TORSO": "DEF-spine.003", "ROOT": "DEF-spine.001",
+            "SHOULDER_LEFT": "DEF-upper_arm.L", "ELBOW_LEFT": "DEF-forearm.L", "WRIST_LEFT": "DEF-hand.L",
+            "SHOULDER_RIGHT": "DEF-upper_arm.R", "ELBOW_RIGHT": "DEF-forearm.R", "WRIST_RIGHT": "DEF-hand.R",
+            "HIP_LEFT": "DEF-thigh.L", "KNEE_LEFT": "DEF-shin.L", "ANKLE_LEFT": "DEF-foot.L",
+            "HIP_RIGHT": "DEF-thigh.R", "KNEE_RIGHT": "DEF-shin.R", "ANKLE_RIGHT": "DEF-foot.R"}
+    assert {k: bone_map.bones.get(k) for k in want} == want
