@@ -23,7 +23,7 @@ from .conftest import datablock_counts  # noqa: E402
 RIGS = {"metarig": ("rigs", "metarig_male_base_mesh.glb"), "kaykit": ("rigs", "kaykit_manny"),
         "vrm": ("rigs", "vrm1_debug_robot.vrm"), "makehuman": ("rigs", "makehuman_cmu_rig.dae")}
 MOTIONS = {"wave": "cmu_13_26_wave.bvh", "walk": "cmu_12_01_walk.bvh"}
-RATE = 30
+RATE = 25                     # PAL: frames fall between the 120 fps samples, keys are interpolated
 FIGURES = {}     # (rig, motion) -> figures, printed at the end of the module
 
 
@@ -114,8 +114,8 @@ def test_bake_follows_the_source(which, motion):
     every = np.concatenate(list(errors.values()))
     FIGURES[(which, motion, bpy.app.version_string)] = (float(np.median(every)), float(np.percentile(every, 95)),
                                                         hips, moved)
-    print(f"\n{which} {motion} Blender {bpy.app.version_string}: limb error median {np.median(every):.3f} "
-          f"p95 {np.percentile(every, 95):.3f} deg, hips path {100 * hips:.2f}% of the path, mesh moved {moved}")
+    print(f"\n{which} {motion} Blender {bpy.app.version_string}: limb error median {np.median(every):.4f} "
+          f"p95 {np.percentile(every, 95):.4f} max {np.max(every):.3f} deg, hips path {100 * hips:.3f}% of the path, mesh moved {moved}")
     for name, v in errors.items():
         assert np.median(v) < 2.0 and np.percentile(v, 95) < 5.0, name
     assert hips < 0.05
@@ -231,12 +231,99 @@ def test_rigify_rig_is_mapped():
     from zzavatar_addon.core.bone_map import auto_map
     r, _, _ = armature_rig(rig)
     bone_map = auto_map(r, deform=[rig.data.bones[n].use_deform for n in r.names])
-    # Rigify's head deform bone is DEF-spine.006: neither its name nor (among 700 control and mechanism
-    # bones) the structure says head, so it is left to the picker; the other 14 are found.
-    assert "HEAD" not in bone_map.bones or bone_map.bones["HEAD"] == "DEF-spine.006"
-    want = {"TORSO": "DEF-spine.003", "ROOT": "DEF-spine.001",
+    want = {"HEAD": "DEF-spine.006", "NECK": "DEF-spine.004", "TORSO": "DEF-spine.003", "ROOT": "DEF-spine.001",
             "SHOULDER_LEFT": "DEF-upper_arm.L", "ELBOW_LEFT": "DEF-forearm.L", "WRIST_LEFT": "DEF-hand.L",
             "SHOULDER_RIGHT": "DEF-upper_arm.R", "ELBOW_RIGHT": "DEF-forearm.R", "WRIST_RIGHT": "DEF-hand.R",
             "HIP_LEFT": "DEF-thigh.L", "KNEE_LEFT": "DEF-shin.L", "ANKLE_LEFT": "DEF-foot.L",
             "HIP_RIGHT": "DEF-thigh.R", "KNEE_RIGHT": "DEF-shin.R", "ANKLE_RIGHT": "DEF-foot.R"}
     assert {k: bone_map.bones.get(k) for k in want} == want
+
+
+def _twist_deg(q_local_change, axis):
+    """Twist (degrees) of a rotation about a unit axis (swing-twist decomposition)."""
+    w, v = q_local_change[0], np.asarray(q_local_change[1:])
+    return abs(np.degrees(2.0 * np.arctan2(np.dot(v, axis), w)))
+
+
+@pytest.mark.parametrize("which", ["metarig", "makehuman"])
+def test_t_pose_source_onto_an_a_pose_rig(which):
+    """CMU 12_01's first frame is a T-pose; an A-pose rig's arms go straight out, elbows not bent, no twist."""
+    from mathutils import Matrix
+    scene = bpy.context.scene
+    scene.render.fps = RATE
+    arm, _ = import_character(bpy.context, rig_path(which))
+    source = shared_file("bvh", MOTIONS["walk"])
+    bake_take(arm, source, scene=scene)
+    avatar = driver_for(arm).avatar
+    scene.frame_set(scene.frame_start)
+    m, names = avatar.map, avatar.names
+    pts = _posed_points(arm, avatar, ["SHOULDER_LEFT", "ELBOW_LEFT", "WRIST_LEFT", "SHOULDER_RIGHT",
+                                      "ELBOW_RIGHT", "WRIST_RIGHT"])
+    rest = avatar.skeleton.positions              # the rig's rest in the template's facing, Y-up
+    for s in ("LEFT", "RIGHT"):
+        upper = z_up_to_y_up(avatar.facing @ (pts[f"ELBOW_{s}"] - pts[f"SHOULDER_{s}"]))
+        fore = z_up_to_y_up(avatar.facing @ (pts[f"WRIST_{s}"] - pts[f"ELBOW_{s}"]))
+        rest_upper = rest[INDEX[f"ELBOW_{s}"]] - rest[INDEX[f"SHOULDER_{s}"]]
+        droop_rest = np.degrees(np.arcsin(-rest_upper[1] / np.linalg.norm(rest_upper)))
+        assert droop_rest > 30.0                     # the rig's own rest: arms well down (A-pose)
+        # Arms out: within 10 degrees of horizontal (the performer's T is not perfect), elbows straight.
+        droop = np.degrees(np.arcsin(abs(np.dot(upper, [0, 1, 0])) / np.linalg.norm(upper)))
+        bend = np.degrees(np.arccos(np.dot(upper, fore) / np.linalg.norm(upper) / np.linalg.norm(fore)))
+        assert droop < 10.0 and bend < 10.0, (s, droop, bend)
+        # No twist: the forearm's change against the upper arm is a swing about an axis across it.
+        pu, pf = arm.pose.bones[names[m[f"SHOULDER_{s}"]]], arm.pose.bones[names[m[f"ELBOW_{s}"]]]
+        change = (Matrix(pf.bone.matrix_local).inverted() @ Matrix(pu.bone.matrix_local) @
+                  pu.matrix.inverted() @ pf.matrix).to_quaternion()
+        # about the forearm's head-to-child direction in its own axes (a bone's Y need not point there)
+        d = np.array(arm.pose.bones[names[m[f"WRIST_{s}"]]].bone.head_local) - np.array(pf.bone.head_local)
+        axis = np.array(pf.bone.matrix_local.to_3x3()).T @ (d / np.linalg.norm(d))
+        assert _twist_deg(np.array(change), axis) < 5.0, s
+
+
+def test_live_session_drives_a_mapped_rig_beside_a_sample_avatar(tmp_path):
+    """A mapped rig in the live session with a ZZavatar sample avatar: both posed, recorded, calibrated."""
+    from zzavatar_addon.blender import runtime
+    from zzavatar_addon.blender.avatar import import_avatar
+    from zzavatar_addon.motion.retarget import Retargeter
+    from zzavatar_addon.sources.files import TakeSource
+    from zzavatar_addon.takes.format import read_take
+
+    from ..conftest import SAMPLES, StepClock
+    human, _, _ = import_avatar(bpy.context, SAMPLES / "humanoid" / "humanoid.obj")
+    rig, _ = import_character(bpy.context, rig_path("kaykit"))
+    clock = StepClock()
+    rt = runtime.start(bpy.context, source=TakeSource(SAMPLES / "takes" / "sample_take.zztake", clock=clock,
+                                                      threaded=False))
+    try:
+        def ticks(n):
+            for _ in range(n):
+                clock.now += 1 / 30
+                runtime.tick(bpy.context)
+
+        ticks(10)
+        path = runtime.start_recording(bpy.context, folder=tmp_path)
+        ticks(40)
+        assert runtime.stop_recording(bpy.context) == path and len(read_take(path)) > 30
+        for arm in (human, rig):
+            q = np.array([pb.rotation_quaternion for pb in arm.pose.bones])
+            assert np.abs(q[:, 1:]).max() > 0.05, f"{arm.name} was not posed"
+        # A-pose user onto a T-pose rig: the rig's arms come down (rest-pose matching) ...
+        avatar = rt.drivers[rig.name].avatar
+        names = avatar.names
+
+        def arm_angle():
+            bpy.context.view_layer.update()          # pose-bone heads are the evaluated pose's
+            a = np.array(rig.pose.bones[names[avatar.map["ELBOW_LEFT"]]].head) - np.array(
+                rig.pose.bones[names[avatar.map["SHOULDER_LEFT"]]].head)
+            r = rig.data.bones[names[avatar.map["ELBOW_LEFT"]]].head_local - rig.data.bones[
+                names[avatar.map["SHOULDER_LEFT"]]].head_local
+            return np.degrees(np.arccos(np.dot(a, r) / np.linalg.norm(a) / np.linalg.norm(r)))
+
+        assert arm_angle() > 20.0
+        # ... and after calibrating on the user's stance, the rig keeps its own T-pose in that stance.
+        assert runtime.calibrate() == 2
+        assert isinstance(next(a for a in rt.session.avatars if a.name == rig.name).pipeline.solver, Retargeter)
+        ticks(2)
+        assert arm_angle() < 15.0
+    finally:
+        runtime.stop()

@@ -228,6 +228,16 @@ def action_pose(armature, action):
     bones = armature.pose.bones
     quats, locs = np.empty((len(frames), len(bones), 4)), np.empty((len(frames), len(bones), 3))
     for k, pb in enumerate(bones):
+        euler_path = rot_paths[k][:-len("rotation_quaternion")] + "rotation_euler"
+        if pb.rotation_mode not in ("QUATERNION", "AXIS_ANGLE") and any((euler_path, i) in by_path for i in range(3)):
+            from ..motion.rig_avatar import quaternions_from_euler
+            angles = np.stack([pb.rotation_euler[i] * np.ones(len(frames)) if (euler_path, i) not in by_path
+                               else _curve_values(by_path[(euler_path, i)], frames) for i in range(3)], axis=-1)
+            quats[:, k] = quaternions_from_euler(angles, pb.rotation_mode)
+            for i in range(3):
+                c = by_path.get((loc_paths[k], i))
+                locs[:, k, i] = pb.location[i] if c is None else _curve_values(c, frames)
+            continue
         for i in range(4):
             c = by_path.get((rot_paths[k], i))
             quats[:, k, i] = pb.rotation_quaternion[i] if c is None else _curve_values(c, frames)

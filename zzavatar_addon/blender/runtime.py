@@ -157,7 +157,10 @@ def calibrate():
         calibration = calibrate_samples(samples)
         skeleton = _runtime.drivers[avatar.name].skeleton
         avatar.pipeline.set_solver(Retargeter(skeleton, calibration))
-        _runtime.drivers[avatar.name].origin = None
+        driver = _runtime.drivers[avatar.name]
+        driver.origin = None
+        if hasattr(driver, "translation_scale"):
+            driver.translation_scale = 1.0      # the Retargeter scales the travel by leg lengths itself
         done += 1
     if not done:
         raise ZZError("no user seen yet: stand in front of the sensor, then calibrate")

@@ -1,5 +1,6 @@
 """`retarget`: bake BVH files or takes onto a rigged character (glTF, GLB, VRM, FBX, .blend) and save each as a .blend."""
 
+import os
 import subprocess
 import sys
 from concurrent.futures import ThreadPoolExecutor
@@ -125,7 +126,14 @@ def run(args, out=sys.stdout):
         except ZZError as exc:
             failed += 1
             print(f"error: {exc}", file=sys.stderr)
-    return 2 if failed else 0
+    status = 2 if failed else 0
+    if args.export == "glb" and bpy.app.version < (4, 3, 0) and out is sys.stdout:
+        # Blender 4.2's bpy module crashes while the interpreter exits after its glTF exporter ran
+        # (a plain import + export + exit does it too); everything is written: leave without the teardown.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    return status
 
 
 def _parallel(args, out):

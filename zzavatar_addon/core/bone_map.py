@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .bone_names import CENTRE, core_name, index_of, name_roles, split_side
-from .bone_structure import structure_roles
+from .bone_structure import Structure, head_roles, structure_roles
 from .errors import ZZError
 from .skeleton import JOINTS
 
@@ -178,6 +178,7 @@ def auto_map(rig, vrm=None, deform=None):
     for role, (i, c) in structure.items():
         if role not in bones and rig.names[i] not in bones.values():
             bones[role], conf[role], how[role] = rig.names[i], c, "structure"
+    _head_from_chest(rig, bones, conf, how)
     _check_sides(rig, bones, conf, how)
     # Fingers only where both sides have them.
     for key in FINGERS:
@@ -213,6 +214,24 @@ def _spine_from_limbs(rig, named):
             if len(spine) >= 2:
                 out["ROOT"] = _deform_twin(rig, spine[0], None)
     return out
+
+
+def _head_from_chest(rig, bones, conf, how):
+    """NECK and HEAD up the chain leaving the chest, where neither names nor the whole structure gave them."""
+    if "HEAD" in bones or "TORSO" not in bones or "WAIST" not in bones:
+        return
+    chest, waist = rig.index[bones["TORSO"]], rig.index[bones["WAIST"]]
+    up = rig.heads[chest] - rig.heads[waist]
+    if np.linalg.norm(up) < 1e-9:
+        return
+    arms = set()
+    for side in ("LEFT", "RIGHT"):
+        if f"SHOULDER_{side}" in bones:
+            arms.update(_ancestry(rig, rig.index[bones[f"SHOULDER_{side}"]]))
+    found = head_roles(Structure(rig), chest, arms, up / np.linalg.norm(up))
+    for role, i in found.items():
+        if role not in bones and rig.names[i] not in bones.values():
+            bones[role], conf[role], how[role] = rig.names[i], 0.5, "structure (from the chest)"
 
 
 def _deform_twin(rig, i, named):

@@ -212,17 +212,24 @@ def structure_roles(rig):
             roles["ROOT"] = (spine[0], conf)
         elif spine:
             roles["ROOT"] = (chest, conf * 0.5)
-    head_kids = [k for k in st.kids[chest] if k not in arms[:2]]
-    if head_kids:
-        top = max(head_kids, key=lambda k: np.dot(st.ends[st.chain(k)[-1]] - rig.heads[k], up))
-        neck_chain = st.chain(top)
-        z = np.array([np.dot(rig.heads[k], up) for k in neck_chain])
-        high = max(z.max(), float(np.dot(st.ends[neck_chain[-1]], up)))
-        if len(neck_chain) == 1:
-            roles["HEAD"] = (neck_chain[0], conf)
-        else:
-            roles["NECK"] = (neck_chain[0], conf)
-            limit = z[0] + 0.7 * (high - z[0])
-            head = [k for k, zk in zip(neck_chain[1:], z[1:]) if zk <= limit]
-            roles["HEAD"] = (head[-1] if head else neck_chain[1], conf)
+    roles.update({r: (b, conf) for r, b in head_roles(st, chest, arms[:2], up).items()})
     return roles
+
+
+def head_roles(st, chest, away, up):
+    """{NECK, HEAD: bone} up the chain leaving the chest (not through the bones in `away`), or {}."""
+    rig = st.rig
+    kids = [k for k in st.kids[chest] if k not in away]
+    if not kids:
+        return {}
+    top = max(kids, key=lambda k: np.dot(st.ends[st.chain(k)[-1]] - rig.heads[k], up))
+    chain = st.chain(top)
+    z = np.array([np.dot(rig.heads[k], up) for k in chain])
+    high = max(z.max(), float(np.dot(st.ends[chain[-1]], up)))
+    if high - z[0] < 1e-9:
+        return {}
+    if len(chain) == 1:
+        return {"HEAD": chain[0]}
+    limit = z[0] + 0.7 * (high - z[0])
+    head = [k for k, zk in zip(chain[1:], z[1:]) if zk <= limit]
+    return {"NECK": chain[0], "HEAD": head[-1] if head else chain[1]}

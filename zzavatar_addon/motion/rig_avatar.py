@@ -196,6 +196,18 @@ def euler_values(quats, orders):
     return out
 
 
+def quaternions_from_euler(angles, order):
+    """Quaternions (..., 4) of rotation_euler values (..., 3) in a Blender order (its first letter applied first)."""
+    angles = np.asarray(angles, dtype=np.float64)
+    q = np.broadcast_to(qt.IDENTITY, angles.shape[:-1] + (4,)).copy()
+    for axis in order:
+        k = "XYZ".index(axis)
+        unit = np.zeros(angles.shape[:-1] + (3,))
+        unit[..., k] = 1.0
+        q = qt.mul(qt.from_axis_angle(unit, angles[..., k]), q)
+    return q
+
+
 def axis_angle_values(quats):
     """rotation_axis_angle values (..., 4): angle, then the axis."""
     q = qt.normalize(np.asarray(quats, dtype=np.float64))
