@@ -3,7 +3,7 @@
 import argparse
 import sys
 
-from .cli import convert, demo, overlay, play, retarget
+from .cli import convert, demo, overlay, play, prepare, retarget
 from .core.errors import ZZError, report_error
 from .kinect import cli as kinect_cli
 
@@ -16,6 +16,7 @@ def build_parser():
     convert.add_parsers(sub)
     demo.add_parser(sub)
     play.add_parser(sub)
+    prepare.add_parser(sub)
     overlay.add_parser(sub)
     retarget.add_parser(sub)
     kinect_cli.add_parser(sub)

@@ -43,7 +43,7 @@ def test_every_property_the_panel_draws_exists():
 
 def test_panels_sit_in_the_zzavatar_sidebar_tab():
     panels = [getattr(bpy.types, n) for n in dir(bpy.types) if n.startswith("ZZAVATAR_PT_")]
-    assert len(panels) == 3
+    assert len(panels) == 4      # main, avatars, takes, prepare avatar
     assert all(p.bl_space_type == "VIEW_3D" and p.bl_region_type == "UI" and p.bl_category == "ZZavatar"
                for p in panels)
 

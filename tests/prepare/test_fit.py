@@ -1,5 +1,7 @@
 """The pure fitter: sample avatars stripped and moved, MakeHuman's meshes, and shapes that are no humanoid."""
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -60,10 +62,15 @@ def _ordered(fit, mesh):
     assert j["HAND_LEFT"][0] < j["ELBOW_LEFT"][0] < j["SHOULDER_LEFT"][0] < 0 < j["SHOULDER_RIGHT"][0]
 
 
+@functools.lru_cache(maxsize=2)
+def _fitted(name):
+    mesh = read_obj(shared_file("meshes", name))
+    return mesh, fit_mesh(mesh)
+
+
 @pytest.mark.parametrize("name", ["makehuman_base.obj", "makehuman_proxy741.obj"])
 def test_makehuman_openni_joints_inside_and_in_order(name):
-    mesh = read_obj(shared_file("meshes", name))
-    fit = fit_mesh(mesh)
+    mesh, fit = _fitted(name)
     assert fit.frame.unit_name == "decimetres"
     assert np.allclose(fit.frame.up(), [0, 1, 0]) and np.allclose(fit.frame.front(), [0, 0, 1])
     openni = [INDEX[n] for n in OPENNI_JOINTS]
@@ -83,15 +90,14 @@ MAKEHUMAN_JOINTS = {"SHOULDER_LEFT": "joint-l-shoulder", "ELBOW_LEFT": "joint-l-
 
 def test_makehuman_limbs_near_its_own_joint_markers():
     """MakeHuman's helper cubes mark its rig's joints: the limbs found lie within 4% of the height of them."""
-    mesh = read_obj(shared_file("meshes", "makehuman_base.obj"))
-    fit = fit_mesh(mesh)
+    mesh, fit = _fitted("makehuman_base.obj")
     for joint, group in MAKEHUMAN_JOINTS.items():
         cube = mesh.vertices[np.unique(mesh.triangles[mesh.tri_groups == mesh.group_names.index(group)])].mean(0)
         assert np.linalg.norm(fit.position(joint) - cube) / fit.frame.height < 0.04, joint
 
 
 def test_makehuman_helpers_left_out_and_listed():
-    fit = fit_mesh(read_obj(shared_file("meshes", "makehuman_base.obj")))
+    _, fit = _fitted("makehuman_base.obj")
     names = {name for name, _, _ in fit.skin.left_out}
     assert {"helper-tights", "helper-skirt", "helper-l-eye", "helper-upper-teeth"} <= names
     assert any(n.startswith("joint-") for n in names)

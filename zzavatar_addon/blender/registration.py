@@ -2,9 +2,9 @@
 
 import bpy
 
-from . import io_operators, panel, preferences, props, rig_ops, runtime, session_ops, takes_ops
+from . import io_operators, panel, preferences, prepare_ops, props, rig_ops, runtime, session_ops, takes_ops
 
-MODULES = (props, preferences, io_operators, rig_ops, session_ops, takes_ops, panel)
+MODULES = (props, preferences, io_operators, rig_ops, session_ops, takes_ops, panel, prepare_ops)
 
 
 def _classes():

@@ -15,7 +15,7 @@ import numpy as np
 from ..core.errors import ZZError
 from ..core.skeleton import JOINTS, TEMPLATE_PARENTS
 from .frame import find_frame
-from .inside import longest_inside, pulled_inside
+from .inside import Surface
 from .limbs import Slices, limb_ends
 from .skin import find_skin
 
@@ -51,27 +51,32 @@ class Fit:
         return self.frame.to_body(self.joints) * self.frame.unit
 
 
-def fit_mesh(mesh, up="auto", facing="auto", progress=None):
-    """Find the skin, the frame and the 25 joints of a humanoid mesh; ZZError when it is not one."""
+def fit_mesh(mesh, up="auto", facing="auto", progress=None, frame=None, hints=None):
+    """Find the skin, the frame (unless given) and the 25 joints of a humanoid mesh; ZZError when it is
+    not one. hints: {joint: position in the file's space} the user placed, kept as they are (a hand,
+    foot or head hint also picks the limb end nearest it)."""
     say = progress or (lambda text: None)
     say("finding the skin")
     skin = find_skin(mesh)
     graph = skin.graph
-    say(f"finding the frame ({graph.n} surface nodes)")
-    frame = find_frame(graph.points, graph.area, up, facing)
+    if frame is None:
+        say(f"finding the frame ({graph.n} surface nodes)")
+        frame = find_frame(graph.points, graph.area, up, facing)
     say("finding the limbs")
-    tri = frame.to_body(mesh.vertices)[mesh.triangles[skin.keep_tris]]
-    joints, ends, notes = fit_joints(graph, frame.to_body(graph.points), frame.height, tri)
+    points = frame.to_body(graph.points)
+    body_hints = {k: frame.to_body(v) for k, v in (hints or {}).items()}
+    joints, ends, notes = fit_joints(graph, points, frame.height, Surface(points[skin.triangles]), body_hints)
     return Fit(frame.to_file(joints), frame, skin, ends, frame.found + notes)
 
 
-def fit_joints(graph, points, height, tri=None):
+def fit_joints(graph, points, height, surface=None, hints=None):
     """The 25 joints (body frame) from the surface graph with node `points` in the body frame and
-    the skin's triangles `tri` (T, 3, 3) there."""
+    the skin's surface there (inside.Surface); hints: {joint: body-frame position} kept as given."""
     h = height
+    hints = hints or {}
     start = int(np.argmin(((points - np.array([0.0, BELLY * h, 0.0])) ** 2).sum(1)))
     _, found = limb_ends(graph, points, h, start)
-    ends = _name_ends(found, points, h)
+    ends = _name_ends(found, points, h, hints)
     step = STEP * h
     j = {}
     notes = []
@@ -81,22 +86,33 @@ def fit_joints(graph, points, height, tri=None):
         node, _, field = ends["FOOT_" + side]
         _leg(j, side, points, graph.area, field, node, h, step, notes)
     node, _, field = ends["HEAD"]
-    _head(j, points, graph.area, field, h, step, tri)
-    _spine(j, points, h, tri)
-    if tri is not None:
+    _head(j, points, graph.area, field, h, step, surface)
+    j.update({k: np.asarray(v, float) for k, v in hints.items()})
+    _spine(j, points, h, surface)
+    j.update({k: np.asarray(v, float) for k, v in hints.items()})
+    if surface is not None:
         for name in JOINTS:
             parent = TEMPLATE_PARENTS[name]
-            if parent is not None:
-                j[name] = pulled_inside(j[name], j[parent], tri)
+            if parent is not None and name not in hints:
+                j[name] = surface.pulled_inside(j[name], j[parent])
     joints = np.array([j[name] for name in JOINTS])
     arm = np.degrees(np.arctan2(-(j["ELBOW_LEFT"][1] - j["SHOULDER_LEFT"][1]),
                                 abs(j["ELBOW_LEFT"][0] - j["SHOULDER_LEFT"][0])))
     notes.append(f"arms {arm:.0f} degrees below horizontal ({'T' if arm < 20 else 'A' if arm < 60 else 'down'}-pose)")
+    if hints:
+        notes.append(f"kept where placed: {', '.join(sorted(hints))}")
     return joints, {k: v[0] for k, v in ends.items()}, notes
 
 
-def _name_ends(found, points, h):
-    """Head, hands and feet among the limb ends; ZZError when they are not a humanoid's."""
+def _name_ends(found, points, h, hints):
+    """Head, hands and feet among the limb ends (the ends nearest the hints for them, if any); ZZError
+    when they are not a humanoid's."""
+    near = {}
+    for name in ("HEAD", "HAND_LEFT", "HAND_RIGHT", "FOOT_LEFT", "FOOT_RIGHT"):
+        if name in hints and found:
+            near[name] = min(found, key=lambda e: float(np.linalg.norm(points[e[0]] - hints[name])))
+    if len(set(id(e) for e in near.values())) == 5:
+        return near
     if len(found) < 5:
         raise ZZError(f"not a humanoid: {len(found)} limb end{'s' if len(found) != 1 else ''} found "
                       "(a head, two hands and two feet are needed)")
@@ -214,7 +230,7 @@ def _leg(j, side, points, area, field, tip, h, step, notes):
     j["FOOT_" + side] = _at(sl, 1.5 * step)
 
 
-def _head(j, points, area, field, h, step, tri):
+def _head(j, points, area, field, h, step, surface):
     """Neck at the narrowest slice below the head's widest, head halfway from there to the crown."""
     sl = Slices(points, area, field, step, 0.4 * h)
     radius = np.where(sl.empty, np.nan, sl.radius)
@@ -233,26 +249,26 @@ def _head(j, points, area, field, h, step, tri):
     # and the head joints go halfway through the body's depth at those slices' heights
     neck_y = sl.centre[neck, 1]
     head_y = 0.5 * (sl.centre[0, 1] + neck_y)
-    j["NECK"] = np.array([0.0, neck_y, _mid_depth(points, neck_y, h, tri)])
-    j["HEAD"] = np.array([0.0, head_y, _mid_depth(points, head_y, h, tri)])
+    j["NECK"] = np.array([0.0, neck_y, _mid_depth(points, neck_y, h, surface)])
+    j["HEAD"] = np.array([0.0, head_y, _mid_depth(points, head_y, h, surface)])
 
 
-def _spine(j, points, h, tri):
+def _spine(j, points, h, surface):
     hips = 0.5 * (j["HIP_LEFT"] + j["HIP_RIGHT"])
     shoulders = 0.5 * (j["SHOULDER_LEFT"] + j["SHOULDER_RIGHT"])
     waist_y = hips[1] - 0.015 * h
     torso_y = shoulders[1] - 0.01 * h
-    j["WAIST"] = np.array([0.0, waist_y, _mid_depth(points, waist_y, h, tri)])
-    j["TORSO"] = np.array([0.0, torso_y, _mid_depth(points, torso_y, h, tri)])
+    j["WAIST"] = np.array([0.0, waist_y, _mid_depth(points, waist_y, h, surface)])
+    j["TORSO"] = np.array([0.0, torso_y, _mid_depth(points, torso_y, h, surface)])
     root_y = waist_y + 0.41 * (torso_y - waist_y)
-    j["ROOT"] = np.array([0.0, root_y, _mid_depth(points, root_y, h, tri)])
+    j["ROOT"] = np.array([0.0, root_y, _mid_depth(points, root_y, h, surface)])
 
 
-def _mid_depth(points, y, h, tri=None):
+def _mid_depth(points, y, h, surface=None):
     """Halfway through the body's depth on the symmetry plane at height y: along the longest stretch
     inside the mesh of the line there from front to back (when the triangles are given)."""
-    if tri is not None:
-        mid = longest_inside(np.array([0.0, y, 0.0]), np.array([0.0, 0.0, 1.0]), tri)
+    if surface is not None:
+        mid = surface.longest_inside(np.array([0.0, y, 0.0]), np.array([0.0, 0.0, 1.0]))
         if mid is not None:
             return float(mid[2])
     near = (np.abs(points[:, 1] - y) < 0.015 * h) & (np.abs(points[:, 0]) < 0.04 * h)

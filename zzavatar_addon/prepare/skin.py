@@ -16,11 +16,12 @@ MIN_VERTICES = 20           # a body needs at least this many vertices
 class Skin:
     """The kept part of a mesh: triangle mask, vertex mask, its graph and each vertex's graph node."""
 
-    def __init__(self, mesh, keep_tris, keep_verts, graph, node_of_vertex, left_out):
+    def __init__(self, mesh, keep_tris, keep_verts, graph, triangles, node_of_vertex, left_out):
         self.mesh = mesh
         self.keep_tris = keep_tris
         self.keep_verts = keep_verts
         self.graph = graph
+        self.triangles = triangles      # (T, 3) graph nodes: the skin's surface at the graph's resolution
         self.node_of_vertex = node_of_vertex
         self.left_out = left_out        # [(name, parts, vertices)] of the loose parts not kept
 
@@ -49,9 +50,9 @@ def find_skin(mesh, max_nodes=MAX_NODES):
     left_out = _left_out(mesh, tri_label, good, main)
     keep_verts = np.zeros(len(v), bool)
     keep_verts[mesh.triangles[keep_tris].ravel()] = True
-    graph, node_of_welded = _graph(v, welded, count, tris[keep_tris], area[keep_tris], size, max_nodes)
+    graph, triangles, node_of_welded = _graph(v, welded, count, tris[keep_tris], area[keep_tris], size, max_nodes)
     node_of_vertex = np.where(keep_verts, node_of_welded[welded], -1)
-    return Skin(mesh, keep_tris, keep_verts, graph, node_of_vertex, left_out)
+    return Skin(mesh, keep_tris, keep_verts, graph, triangles, node_of_vertex, left_out)
 
 
 def _left_out(mesh, tri_label, good, main):
@@ -69,7 +70,8 @@ def _left_out(mesh, tri_label, good, main):
 
 
 def _graph(v, welded, count, wtris, area, size, max_nodes):
-    """The graph on welded vertices, clustered into voxels when there are more than max_nodes."""
+    """The graph on welded vertices (cut finer when coarse, clustered into voxels when there are more
+    than max_nodes), and its triangles."""
     pos = np.zeros((count, 3))
     np.add.at(pos, welded, v)
     pos /= np.maximum(np.bincount(welded, minlength=count), 1)[:, None]
@@ -101,7 +103,9 @@ def _graph(v, welded, count, wtris, area, size, max_nodes):
     e = node[edges_of(wtris)]
     e = e[e[:, 0] != e[:, 1]]
     e = np.unique(np.sort(e, axis=1), axis=0)
-    return SurfaceGraph(points, node_area, e[:, 0], e[:, 1]), node
+    t = node[wtris]
+    t = t[(t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 0] != t[:, 2])]
+    return SurfaceGraph(points, node_area, e[:, 0], e[:, 1]), t, node
 
 
 def _median_edge(pos, tris):
