@@ -60,15 +60,16 @@ def _file_source(kind, path):
     return runtime.make_source(settings)
 
 
-def _kinect_source(depth_frames):
-    """The Kinect v1 source as the session makes it (USB driver thread, depth tracker), the emulator
-    streaming depth_frames (a person rendered by evaluation.synthetic) in place of a device."""
+def _kinect_source(depth_frames, track_in="process"):
+    """The Kinect v1 source as the session makes it (USB driver thread, depth tracker in its own process,
+    or in a thread), the emulator streaming depth_frames (a person rendered by evaluation.synthetic) in
+    place of a device."""
     from zzavatar_addon.kinect.emulator import ArrayFrames, EmulatedBackend, EmulatedKinect
     from zzavatar_addon.kinect.source import KinectSource
     from zzavatar_addon.sources.kinect import KinectPoseSource
     from zzavatar_addon.tracker.tracker import Tracker
     backend = EmulatedBackend(EmulatedKinect(ArrayFrames(depth_frames)))
-    return KinectPoseSource(KinectSource(backend=backend), tracker=Tracker()), backend
+    return KinectPoseSource(KinectSource(backend=backend), tracker=Tracker(), track_in=track_in), backend
 
 
 def _timer_loop(seconds, on_tick, rate=TIMER_HZ):
@@ -141,7 +142,10 @@ def per_source(data, seconds, rounds):
                lambda: _file_source("CSV", data / "kinect_v2" / "labanotation_joints.csv")),
               ("BVH (cmu_01_01.bvh, 120 fps: 2 samples a tick)",
                lambda: _file_source("BVH", data / "bvh" / "cmu_01_01.bvh")),
-              ("Kinect v1 (emulated device, person rendered waving)", lambda: _kinect_source(depth))]
+              ("Kinect v1 (emulated device, person rendered waving), tracker in its own process (the default)",
+               lambda: _kinect_source(depth, "process")),
+              ("Kinect v1 (emulated device, person rendered waving), tracker in a thread",
+               lambda: _kinect_source(depth, "thread"))]
     runs = [[ui_ticks(make, seconds) for _, make in makers] for _ in range(rounds)]
     rows = []
     for k, (label, make) in enumerate(makers):
@@ -418,9 +422,11 @@ def render(rows, lat, bake, bvh_name, seconds, rounds):
         *_tick_rows(rows),
         "",
         f"Goal (issue 11): at most {GOAL_P95_MS:.0f} ms at the 95th percentile for every source. The file sources' "
-        f"worst p95 here: {worst:.3f} ms. The Kinect v1 source's other threads run in this process too (the USB "
-        f"driver, the emulator standing in for the device, the depth tracker's worker): their hold on the GIL shows "
-        f"as wall time above the UI thread's own CPU time.",
+        f"worst p95 here: {worst:.3f} ms. The Kinect v1 source's other threads run in this process (the USB "
+        f"driver, and the emulator standing in for the device); the depth tracker runs in a process of its own by "
+        f"default (`tracker/process.py`), or in a thread of this one (the second Kinect row): what the other "
+        f"threads hold of the GIL shows as wall time above the UI thread's own CPU time, and the tracker's process "
+        f"takes one of the two cores.",
         "",
         "### Latency",
         "",

@@ -35,6 +35,7 @@ import numpy as np  # noqa: E402
 from zzavatar_addon.core.skeleton import INDEX  # noqa: E402
 from zzavatar_addon.evaluation import synthetic  # noqa: E402
 from zzavatar_addon.evaluation.real_depth import check, legs_not_tracked, person_points, read_depth  # noqa: E402
+from zzavatar_addon.evaluation.noting import NotingTracker  # noqa: E402
 from zzavatar_addon.evaluation.score import run  # noqa: E402
 from zzavatar_addon.tracker.camera import default_camera  # noqa: E402
 from zzavatar_addon.tracker.frames import to_metres  # noqa: E402
@@ -112,34 +113,27 @@ def bench_sequence(seq):
     return run(seq, visible=visible, joints=inside)
 
 
-def ui_thread(data, seconds=10.0, rate=60.0):
+def ui_thread(data, track_in, seconds=10.0, rate=60.0):
     """Median and p95 ms of the source's refresh() on the UI thread at `rate` Hz while the
-    emulated Kinect streams the walk at 30 fps and the tracker works in its thread."""
+    emulated Kinect streams the walk at 30 fps and the tracker works in its process or thread."""
     from zzavatar_addon.kinect.emulator import ArrayFrames, EmulatedBackend, EmulatedKinect
     from zzavatar_addon.kinect.source import KinectSource
     from zzavatar_addon.sources.kinect import KinectPoseSource
     seq = synthetic.render_sequence("walk", data, frames=60)
     backend = EmulatedBackend(EmulatedKinect(ArrayFrames(list(seq.raw))))
-    tracker = Tracker()
-    source = KinectPoseSource(KinectSource(backend=backend, video=False), tracker=tracker)
+    tracker = NotingTracker()
+    source = KinectPoseSource(KinectSource(backend=backend, video=False), tracker=tracker, track_in=track_in)
     main = threading.get_ident()
-    on_main = []
-    process = tracker.process
-
-    def noting(*args, **kwargs):
-        on_main.append(threading.get_ident() == main)
-        return process(*args, **kwargs)
-
-    tracker.process = noting
     source.start()
-    ticks, samples = [], 0
+    ticks, cpu, samples = [], [], 0
     try:
         t0 = time.perf_counter()
         nxt = t0
         while time.perf_counter() - t0 < seconds:
-            a = time.perf_counter()
+            c, a = time.thread_time(), time.perf_counter()
             samples += len(source.refresh())
             ticks.append(time.perf_counter() - a)
+            cpu.append(time.thread_time() - c)
             nxt += 1.0 / rate
             time.sleep(max(0.0, nxt - time.perf_counter()))
         elapsed = time.perf_counter() - t0
@@ -147,10 +141,12 @@ def ui_thread(data, seconds=10.0, rate=60.0):
         source.stop()
         backend.close()
     ms = np.array(ticks) * 1000
-    return {"median": float(np.median(ms)), "p95": float(np.percentile(ms, 95)),
-            "p99": float(np.percentile(ms, 99)), "ticks": len(ms), "tracked fps": source.frames_tracked / elapsed,
+    return {"track_in": track_in, "median": float(np.median(ms)), "p95": float(np.percentile(ms, 95)),
+            "p99": float(np.percentile(ms, 99)), "cpu p95": float(np.percentile(cpu, 95)) * 1000,
+            "ticks": len(ms), "tracked fps": source.frames_tracked / elapsed,
             "frames seen": source.frames_seen, "dropped": source.worker.dropped,
-            "on the UI thread": sum(on_main), "samples": samples}
+            "on the UI thread": sum(t == main for t in tracker.calls), "fell back": source.worker.__dict__.get("in_process"),
+            "in this process": len(tracker.calls), "samples": samples}
 
 
 def render(real, synth, ui, note):
@@ -190,12 +186,17 @@ def render(real, synth, ui, note):
                          f"{', '.join(map(str, r['ids']))} | {r['fps']:.0f} |")
     if ui:
         lines += ["", "### The UI thread while the tracker works", "",
-                  f"The emulated Kinect streams the walk at 30 fps through the USB driver; the tracker runs in "
-                  f"its worker thread; the main thread calls the source's refresh() at 60 Hz for "
-                  f"{ui['ticks']} ticks: median {ui['median']:.3f} ms, p95 {ui['p95']:.3f} ms, p99 "
-                  f"{ui['p99']:.3f} ms per tick; the worker tracked {ui['tracked fps']:.1f} frames per second "
-                  f"({ui['frames seen']} frames handed over, {ui['dropped']} dropped as newer ones came); "
-                  f"frames tracked on the UI thread: {ui['on the UI thread']}."]
+                  "The emulated Kinect streams the walk at 30 fps through the USB driver; the main thread calls the "
+                  "source's refresh() at 60 Hz (what the session's tick calls first: it drains the driver's "
+                  "queue, hands the newest depth frame over, takes the skeletons finished); the tracker in its own "
+                  "process (the default) and, in the same run, in a thread of this one.", "",
+                  "| tracker in | ticks | median (ms) | p95 (ms) | p99 (ms) | UI thread's CPU p95 (ms) | "
+                  "tracked fps | frames handed over | dropped (a newer came) | tracked on the UI thread | "
+                  "tracked in this process |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for u in ui:
+            lines.append(f"| {u['track_in']} | {u['ticks']} | {u['median']:.3f} | {u['p95']:.3f} | {u['p99']:.3f} | "
+                         f"{u['cpu p95']:.3f} | {u['tracked fps']:.1f} | {u['frames seen']} | {u['dropped']} | "
+                         f"{u['on the UI thread']} | {u['in this process']} |")
     return "\n".join(lines)
 
 
@@ -234,9 +235,12 @@ def main(argv=None):
                   f"{r['mpjpe25']:5.1f}  tracked {100 * r['tracked']:5.1f} %  first {r['init_frame']}  "
                   f"ids {r['ids']}  {r['fps']:.1f} fps", flush=True)
     if "ui" in only:
-        ui = ui_thread(data)
-        print(f"UI thread: median {ui['median']:.3f} ms, p95 {ui['p95']:.3f} ms, tracker "
-              f"{ui['tracked fps']:.1f} fps, on the UI thread {ui['on the UI thread']}", flush=True)
+        ui = [ui_thread(data, track_in) for track_in in ("process", "thread")]
+        for u in ui:
+            if u["fell back"]:
+                print(f"the tracker did not run in its own process: {u['fell back']}", file=sys.stderr)
+            print(f"UI thread, tracker in a {u['track_in']}: median {u['median']:.3f} ms, p95 {u['p95']:.3f} ms, "
+                  f"tracker {u['tracked fps']:.1f} fps, on the UI thread {u['on the UI thread']}", flush=True)
     note = (f"Python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, one process on "
             f"a shared 2-core machine; `python scripts/bench_tracker.py`"
             + (f" --frames {args.frames}" if args.frames else "") + f", {time.strftime('%Y-%m-%d')}.")

@@ -1,5 +1,6 @@
 """The whole chain once: emulated Kinect over USB, depth, tracker, solver, the avatar in Blender."""
 
+import os
 import time
 
 import numpy as np
@@ -17,7 +18,7 @@ from zzavatar_addon.sources.kinect import KinectPoseSource  # noqa: E402
 from zzavatar_addon.evaluation.synthetic import render_sequence  # noqa: E402
 
 from ..conftest import SAMPLES, shared_file  # noqa: E402
-from ..tracker.helpers import NotingTracker  # noqa: E402
+from ..tracker.helpers import NotingTracker, back_and_forth, note_frames  # noqa: E402
 
 LIMBS = ("ELBOW_LEFT", "WRIST_LEFT", "ELBOW_RIGHT", "WRIST_RIGHT", "KNEE_LEFT", "ANKLE_LEFT",
          "KNEE_RIGHT", "ANKLE_RIGHT", "HEAD")
@@ -26,11 +27,13 @@ LIMBS = ("ELBOW_LEFT", "WRIST_LEFT", "ELBOW_RIGHT", "WRIST_RIGHT", "KNEE_LEFT", 
 def test_emulated_kinect_drives_the_avatar_along_the_true_motion():
     data = shared_file("bvh", "cmu_13_26_wave.bvh").parents[1]
     seq = render_sequence("wave", data, frames=72)
-    tracker = NotingTracker([f[::2, ::2] for f in seq.raw])
+    frames, truth = back_and_forth(seq)
+    tracker = NotingTracker()
     armature, _, _ = import_avatar(bpy.context, SAMPLES / "humanoid" / "humanoid.obj")
     armature.zzavatar.filter = "none"
-    backend = EmulatedBackend(EmulatedKinect(ArrayFrames(list(seq.raw)), clock=EmuClock(1.0)))
+    backend = EmulatedBackend(EmulatedKinect(ArrayFrames(frames), clock=EmuClock(1.0)))
     source = KinectPoseSource(KinectSource(backend=backend, video=False), tracker=tracker)
+    frame_of = note_frames(source, [f[::2, ::2] for f in frames])
     rt = runtime.start(bpy.context, source=source)
     parents = {n: rt.drivers[armature.name].skeleton.parent(n) for n in LIMBS}
     angles = []
@@ -39,19 +42,20 @@ def test_emulated_kinect_drives_the_avatar_along_the_true_motion():
         while time.monotonic() < end and len(angles) < 40 * len(LIMBS):
             if runtime.tick(bpy.context):
                 sample = source.skeleton()
-                i = None if sample is None else tracker.frame_of.get(sample.timestamp)
+                i = None if sample is None else frame_of.get(sample.timestamp)
                 if i is None:
                     continue
                 bpy.context.view_layer.update()
                 for bone in LIMBS:
                     pb = armature.pose.bones[bone]
                     got = np.array(armature.matrix_world @ pb.tail - armature.matrix_world @ pb.head)
-                    want = y_up_to_z_up(seq.truth[i, INDEX[bone]] - seq.truth[i, INDEX[parents[bone]]])
+                    want = y_up_to_z_up(truth[i, INDEX[bone]] - truth[i, INDEX[parents[bone]]])
                     angles.append(vector_angles(got, want))
             time.sleep(0.005)
     finally:
         runtime.stop()
         backend.close()
+    assert tracker.threads == set() and source.worker.pid != os.getpid()   # tracked in its own process
     assert len(angles) >= 10 * len(LIMBS), len(angles)
     print(f"{len(angles)} bone directions, mean error {np.mean(angles):.1f} degrees")
     assert np.mean(angles) < 15, np.mean(angles)

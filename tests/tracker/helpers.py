@@ -1,6 +1,5 @@
 """Small rendered scenes for the tracker tests (the sample humanoid: no shared data needed)."""
 
-import threading
 
 import numpy as np
 
@@ -10,7 +9,7 @@ from zzavatar_addon.evaluation.render import kinect_raw, rasterize, room_depth
 from zzavatar_addon.evaluation.synthetic import SENSOR_HEIGHT, Avatar
 from zzavatar_addon.tracker.camera import default_camera
 from zzavatar_addon.tracker.rotations import rot_axis
-from zzavatar_addon.tracker.tracker import Tracker
+from zzavatar_addon.evaluation.noting import NotingTracker  # noqa: F401  (the tests' import)
 
 _AVATAR = []
 
@@ -71,16 +70,22 @@ def box_mesh(centre, size):
     return v, np.array(f)
 
 
-class NotingTracker(Tracker):
-    """The real tracker, noting which frame of `frames` each timestamp was (frame_of) and the
-    threads it ran on, so a test can tell what the worker thread tracked."""
+def note_frames(source, frames):
+    """{timestamp: index in frames} of the depth frames a KinectPoseSource hands its tracker,
+    noted as they are submitted (None for a frame that arrived changed)."""
+    index = {np.ascontiguousarray(f).tobytes(): i for i, f in enumerate(frames)}
+    frame_of, submit = {}, source.worker.submit
 
-    def __init__(self, frames):
-        super().__init__()
-        self.index = {f.tobytes(): i for i, f in enumerate(frames)}
-        self.frame_of, self.threads = {}, set()
+    def noting(depth, timestamp):
+        frame_of[timestamp] = index.get(np.ascontiguousarray(depth).tobytes())
+        submit(depth, timestamp)
+    source.worker.submit = noting
+    return frame_of
 
-    def process(self, depth, unit, timestamp=0.0, gravity=None):
-        self.threads.add(threading.get_ident())
-        self.frame_of[timestamp] = self.index.get(np.ascontiguousarray(depth).tobytes())
-        return super().process(depth, unit, timestamp, gravity)
+
+def back_and_forth(seq):
+    """A sequence's depth frames played forwards then backwards (the emulator loops them: no jump
+    where the loop closes, however many frames a loaded machine makes the tracker skip), with
+    the true joints of each."""
+    order = list(range(len(seq.raw))) + list(range(len(seq.raw) - 2, 0, -1))
+    return [seq.raw[k] for k in order], seq.truth[order]

@@ -1,6 +1,7 @@
 """End to end: the Kinect emulator streams a synthetic sequence over emulated USB, the driver
 reassembles the depth, the tracker source turns it into skeletons matching the true motion."""
 
+import os
 import threading
 import time
 
@@ -13,7 +14,7 @@ from zzavatar_addon.sources.kinect import KinectPoseSource
 from zzavatar_addon.evaluation.synthetic import render_sequence
 
 from ..conftest import shared_file
-from .helpers import NotingTracker
+from .helpers import NotingTracker, back_and_forth, note_frames
 
 emulator = pytest.importorskip("zzavatar_addon.kinect.emulator")
 from zzavatar_addon.kinect.emulator import ArrayFrames, EmuClock  # noqa: E402
@@ -25,13 +26,16 @@ BONES = [(INDEX[template().names[p]], j) for j, p in enumerate(template().parent
              "ANKLE_LEFT", "KNEE_RIGHT", "ANKLE_RIGHT", "TORSO", "HEAD")]
 
 
-def test_emulator_to_skeleton_off_the_ui_thread():
+@pytest.mark.parametrize("track_in", ["process", "thread"])
+def test_emulator_to_skeleton_off_the_ui_thread(track_in):
     data = shared_file("bvh", "cmu_13_26_wave.bvh").parents[1]
     seq = render_sequence("wave", data, frames=72)
-    kinect = emulator.EmulatedKinect(ArrayFrames(list(seq.raw)), clock=EmuClock(1.0))
+    frames, truth = back_and_forth(seq)
+    kinect = emulator.EmulatedKinect(ArrayFrames(frames), clock=EmuClock(1.0))
     backend = emulator.EmulatedBackend(kinect)
-    tracker = NotingTracker([f[::2, ::2] for f in seq.raw])
-    src = KinectPoseSource(KinectSource(backend=backend, video=False), tracker=tracker)
+    tracker = NotingTracker()
+    src = KinectPoseSource(KinectSource(backend=backend, video=False), tracker=tracker, track_in=track_in)
+    frame_of = note_frames(src, [f[::2, ::2] for f in frames])
     assert src.available()
     src.start()
     angles, got = [], 0
@@ -39,17 +43,20 @@ def test_emulator_to_skeleton_off_the_ui_thread():
         end = time.monotonic() + 25
         while time.monotonic() < end and got < 50:
             for s in src.refresh():
-                i = tracker.frame_of[s.timestamp]
+                i = frame_of[s.timestamp]
                 assert i is not None, "the depth arrived changed"
                 got += 1
                 for a, b in BONES:
                     u = s.positions[b] - s.positions[a]
-                    v = seq.truth[i, b] - seq.truth[i, a]
+                    v = truth[i, b] - truth[i, a]
                     angles.append(vector_angles(u, v))
             time.sleep(0.005)
     finally:
         src.stop()
         backend.close()
-    assert threading.get_ident() not in tracker.threads       # never tracked on this thread
+    if track_in == "process":      # the tracker given never ran here: its copy in the child did
+        assert tracker.threads == set() and src.worker.pid not in (None, os.getpid())
+    else:
+        assert threading.get_ident() not in tracker.threads and len(tracker.threads) == 1
     assert got >= 30 and src.frames_tracked >= got
     assert np.mean(angles) < 15, np.mean(angles)

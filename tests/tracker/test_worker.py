@@ -1,18 +1,25 @@
-"""The tracker runs in its own thread: fed the newest frame, it survives bad ones."""
+"""The tracker runs off the calling thread (in a thread or a process of its own): fed the newest
+frame, it survives bad ones, and a process that dies is replaced."""
 
+import os
 import threading
 import time
 
 import numpy as np
+import pytest
 
+from zzavatar_addon.tracker import process as tracker_process
+from zzavatar_addon.tracker.process import TrackerProcess
 from zzavatar_addon.tracker.tracker import Tracker
 from zzavatar_addon.tracker.worker import TrackerWorker
 
 from .helpers import arms_down, rest_pose_frame
 
+WORKERS = [TrackerWorker, TrackerProcess]
+
 
 class _Recording(Tracker):
-    """A real tracker that notes the thread and the frames it was given."""
+    """A real tracker that notes the thread and the frames it was given (where it runs)."""
 
     def __init__(self, hold=0.0):
         super().__init__()
@@ -25,15 +32,19 @@ class _Recording(Tracker):
         return super().process(depth, unit, timestamp, gravity)
 
 
-def _wait(cond, seconds=20.0):
+def _wait(cond, seconds=30.0):
     end = time.monotonic() + seconds
     while not cond() and time.monotonic() < end:
         time.sleep(0.01)
     return cond()
 
 
-def test_tracking_runs_off_the_calling_thread_and_results_are_drained():
-    raw = rest_pose_frame(rot=arms_down())[0][::2, ::2]
+@pytest.fixture(scope="module")
+def raw():
+    return rest_pose_frame(rot=arms_down())[0][::2, ::2]
+
+
+def test_a_thread_tracks_off_the_calling_thread(raw):
     tracker = _Recording()
     worker = TrackerWorker(tracker, "disparity")
     worker.start()
@@ -48,36 +59,99 @@ def test_tracking_runs_off_the_calling_thread_and_results_are_drained():
     assert worker.drain() == []
 
 
-def test_the_newest_frame_wins():
-    raw = rest_pose_frame(rot=arms_down())[0][::2, ::2]
-    tracker = _Recording(hold=0.3)
-    worker = TrackerWorker(tracker, "disparity")
+def test_a_process_tracks_outside_this_process_and_ends_with_stop(raw):
+    tracker = _Recording()
+    worker = TrackerProcess(tracker, "disparity")
+    worker.start()
+    try:
+        worker.submit(raw, 1.0)
+        assert _wait(lambda: worker.tracked == 1), worker.last_error
+        samples = worker.drain()
+        pid = worker.pid
+    finally:
+        worker.stop()
+    assert tracker.given == [] and pid not in (None, os.getpid()) and not worker.in_process
+    assert len(samples) == 1 and samples[0].timestamp == 1.0 and worker.users == [1]
+    assert samples[0].positions[3, 1] > samples[0].positions[0, 1]      # head above the spine base
+    assert not worker.running and _gone(pid)
+
+
+@pytest.mark.parametrize("kind", WORKERS, ids=lambda k: k.__name__)
+def test_the_newest_frame_wins(kind, raw):
+    worker = kind(_Recording(hold=0.4), "disparity")
     worker.start()
     try:
         worker.submit(raw, 0.0)
-        assert _wait(lambda: tracker.given)             # the first frame is being tracked
-        for t in (1.0, 2.0, 3.0, 4.0):                   # four more while it is busy
+        assert _wait(lambda: worker.tracked == 1), worker.last_error
+        worker.submit(raw, 1.0)                          # taken at once, then tracked for 0.4 s
+        time.sleep(0.1)
+        for t in (2.0, 3.0, 4.0):                        # three more while it is busy
             worker.submit(raw, t)
-        assert _wait(lambda: worker.tracked == 2)
+        assert _wait(lambda: worker.tracked == 3)
     finally:
         worker.stop()
-    assert tracker.given == [0.0, 4.0] and worker.dropped == 3
+    assert [s.timestamp for s in worker.drain()] == [0.0, 1.0, 4.0] and worker.dropped == 2
 
 
-def test_bad_frames_are_reported_and_the_thread_goes_on():
-    raw = rest_pose_frame(rot=arms_down())[0][::2, ::2]
-    worker = TrackerWorker(Tracker(), "disparity")
+@pytest.mark.parametrize("kind", WORKERS, ids=lambda k: k.__name__)
+def test_bad_frames_are_reported_and_tracking_goes_on(kind, raw):
+    worker = kind(Tracker(), "disparity")
     worker.start()
     try:
         for bad in (np.zeros((7, 9), np.uint16), np.zeros((0,), np.uint16),
-                    np.full((240, 320), 5000, np.uint16), np.full((240, 320), np.nan)):
+                    np.full((240, 320), 5000, np.uint16), np.full((240, 320), np.nan),
+                    np.zeros((240, 320, 3), np.uint16), np.array([[None]])):
             worker.submit(bad, 0.0)
             assert _wait(lambda: worker.failed + worker.tracked > 0)
+            assert worker.failed == 1, worker.last_error
             worker.failed = worker.tracked = 0
         assert worker.running and worker.last_error
         worker.submit(raw, 5.0)
         assert _wait(lambda: worker.tracked == 1)
         assert [s.timestamp for s in worker.drain()] == [5.0]
+        if kind is TrackerProcess:
+            assert worker.restarts == 0
     finally:
         worker.stop()
     assert not worker.running
+
+
+def test_a_process_that_dies_is_replaced(raw):
+    worker = TrackerProcess(Tracker(), "disparity")
+    worker.start()
+    try:
+        worker.submit(raw, 1.0)
+        assert _wait(lambda: worker.tracked == 1)
+        first = worker.pid
+        os.kill(first, 9)
+        for t in (2.0, 3.0, 4.0, 5.0, 6.0):
+            worker.submit(raw, t)
+            time.sleep(0.5)
+            if worker.tracked > 1:
+                break
+        assert _wait(lambda: worker.tracked > 1), worker.last_error
+        assert worker.restarts == 1 and worker.pid != first and "exit code -9" in worker.last_error
+    finally:
+        worker.stop()
+    assert _gone(first) and _gone(worker.pid)
+
+
+def test_without_a_python_to_start_it_tracks_in_a_thread(raw, monkeypatch):
+    monkeypatch.setattr(tracker_process.sys, "executable", "/nonexistent/python")
+    worker = TrackerProcess(Tracker(), "disparity")
+    worker.start()
+    try:
+        worker.submit(raw, 1.0)
+        assert _wait(lambda: worker.tracked == 1)
+    finally:
+        worker.stop()
+    assert "could not start" in worker.in_process and [s.timestamp for s in worker.drain()] == [1.0]
+
+
+def _gone(pid):
+    """Whether the process has ended (and was reaped: no zombie left)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False

@@ -1,8 +1,9 @@
 """A Kinect v1 as a pose source: depth and colour from the USB driver, skeletons from the tracker.
 
-Device I/O runs in the driver's own thread (kinect/source.py) and tracking in the
-tracker's (tracker/worker.py): `refresh()`, on the UI thread, only drains the driver's queue,
-hands the newest depth frame to the tracker's thread and takes the skeletons it finished,
+Device I/O runs in the driver's own thread (kinect/source.py) and tracking in a process of
+its own (tracker/process.py; or a thread, tracker/worker.py): `refresh()`, on the UI thread,
+only drains the driver's queue, hands the newest depth frame to the tracker and takes the
+skeletons it finished,
 one stream of PoseSamples per person (user ids from 1, the nearest person first). Without a
 tracker the source streams depth and colour only (for the viewport background).
 """
@@ -12,6 +13,7 @@ import time
 import numpy as np
 
 from ..tracker.frames import DISPARITY
+from ..tracker.process import TrackerProcess
 from ..tracker.worker import TrackerWorker
 from .base import PoseSource
 
@@ -21,7 +23,9 @@ NEAR_GREY, FAR_GREY = 500.0, 4500.0   # mm shown white and black in the depth ba
 
 
 class KinectPoseSource(PoseSource):
-    """Wraps a KinectSource; its tracker (tracker.Tracker) runs in a TrackerWorker thread.
+    """Wraps a KinectSource; its tracker (tracker.Tracker) runs in a TrackerProcess (track_in
+    "process", the default: its Python work then does not hold the interpreter lock the UI
+    thread needs) or a TrackerWorker thread ("thread").
 
     input_step: depth pixels taken per row and column (2: 640x480 -> 320x240, what the
     tracker is measured at)."""
@@ -29,7 +33,7 @@ class KinectPoseSource(PoseSource):
     kind = "kinect_v1"
 
     def __init__(self, kinect=None, tracker=None, emulate=False, clock=time.monotonic, stale_after=0.5,
-                 input_step=2):
+                 input_step=2, track_in="process"):
         super().__init__(clock, stale_after)
         if kinect is None:
             from ..kinect.source import KinectSource
@@ -40,7 +44,8 @@ class KinectPoseSource(PoseSource):
             kinect = KinectSource(backend=backend)
         self.kinect = kinect
         self.tracker = tracker
-        self.worker = None if tracker is None else TrackerWorker(tracker, DISPARITY, clock)
+        workers = {"process": TrackerProcess, "thread": TrackerWorker}
+        self.worker = None if tracker is None else workers[track_in](tracker, DISPARITY, clock)
         self.input_step = input_step
         self.frame = None
         self.frames_seen = 0

@@ -1,0 +1,254 @@
+"""The tracker in a process of its own, so its Python work does not hold the interpreter lock
+Blender's UI thread and the USB driver's thread need. Same interface as TrackerWorker.
+
+The child is the same Python (Blender's bundled one inside Blender), started with
+`python -c`, the package imported under its own dotted name (tracker/serve.py); frames go
+over its stdin and skeletons come back over its stdout. One frame is in flight at a time:
+newer frames replace the one waiting, as in the thread."""
+
+import json
+import pickle
+import queue
+import struct
+import subprocess
+import sys
+import threading
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from ..core.errors import ZZError
+from ..core.queues import drain, put_newest
+from .worker import RESULTS, IDLE_WAIT
+
+PACKAGE = __package__.rpartition(".")[0]          # zzavatar_addon, or bl_ext.user_default.zzavatar
+PACKAGE_DIR = Path(__file__).resolve().parents[1]
+SIZE = struct.Struct("<I")                         # length of the pickled message that follows
+RESTART_AFTER = 1.0                                # s before a child that died is started again
+START_TIMEOUT = 60.0                               # s for the child to import numpy and the tracker
+
+_BOOT = (
+    "import importlib, importlib.util, json, sys, types\n"
+    "cfg = json.loads(sys.argv[1])\n"
+    "sys.path[:0] = cfg['path']\n"
+    "parts = cfg['package'].split('.')\n"
+    "for k in range(1, len(parts)):\n"
+    "    name = '.'.join(parts[:k])\n"
+    "    if name not in sys.modules:\n"
+    "        mod = types.ModuleType(name); mod.__path__ = []; sys.modules[name] = mod\n"
+    "spec = importlib.util.spec_from_file_location(cfg['package'], cfg['init'],\n"
+    "                                              submodule_search_locations=[cfg['dir']])\n"
+    "pkg = importlib.util.module_from_spec(spec); sys.modules[cfg['package']] = pkg\n"
+    "spec.loader.exec_module(pkg)\n"
+    "importlib.import_module(cfg['package'] + '.tracker.serve').main()\n"
+)
+
+
+class TrackerProcess:
+    """Runs tracker.process(depth, unit, timestamp) in a child process on the newest frame submitted.
+
+    The tracker object is pickled to the child when it starts (and again if the child has to be
+    restarted: the users found so far are then lost). Counters as TrackerWorker's; `restarts`
+    counts children that died and were replaced. Where no child can be started at all, the
+    tracker runs in the courier thread instead (`in_process` then says why)."""
+
+    def __init__(self, tracker, unit, clock=time.monotonic):
+        self.tracker = tracker
+        self.unit = unit
+        self.clock = clock
+        self.results = queue.Queue(maxsize=RESULTS)
+        self.tracked = 0
+        self.dropped = 0
+        self.failed = 0
+        self.restarts = 0
+        self.last_error = ""
+        self.busy = 0.0
+        self.users = []
+        self.pid = None
+        self.in_process = ""
+        self._slot = None
+        self._cond = threading.Condition()
+        self._stop = False
+        self._thread = None
+        self._child = None
+
+    @property
+    def running(self):
+        return self._thread is not None and self._thread.is_alive()
+
+    def start(self):
+        """Start the courier thread, which starts the child (again after stop())."""
+        if self.running:
+            return
+        self._stop = False
+        self._thread = threading.Thread(target=self._run, name="zzavatar-tracker-courier", daemon=True)
+        self._thread.start()
+
+    def stop(self, timeout=2.0):
+        """Stop the courier and end the child (closing its input ends it; killed if it lingers)."""
+        with self._cond:
+            self._stop = True
+            self._cond.notify()
+        child = self._child
+        if child is not None:
+            _close(child.stdin)
+        if self._thread is not None:
+            self._thread.join(timeout)
+        self._thread = None
+        if child is not None:
+            _end(child, timeout)
+            _close(child.stdout)
+        self._child = None
+
+    def submit(self, depth, timestamp):
+        """Hand over the newest depth frame (the array must not be written afterwards)."""
+        with self._cond:
+            if self._slot is not None:
+                self.dropped += 1
+            self._slot = (depth, timestamp)
+            self._cond.notify()
+
+    def drain(self):
+        """Every finished frame's PoseSamples, oldest frame first, as one flat list."""
+        return [s for samples in drain(self.results) for s in samples]
+
+    def _spawn(self):
+        cfg = {"path": [p for p in sys.path if p], "package": PACKAGE, "dir": str(PACKAGE_DIR),
+               "init": str(PACKAGE_DIR / "__init__.py")}
+        flags = getattr(subprocess, "CREATE_NO_WINDOW", 0)
+        child = subprocess.Popen([sys.executable, "-c", _BOOT, json.dumps(cfg)], stdin=subprocess.PIPE,
+                                 stdout=subprocess.PIPE, creationflags=flags)
+        self._child, self.pid = child, child.pid
+        write_message(child.stdin, pickle.dumps((self.tracker, self.unit), protocol=pickle.HIGHEST_PROTOCOL))
+        kind, payload = _read_reply(child.stdout)
+        if kind != "ready":
+            raise RuntimeError(payload)
+        return child
+
+    def _spawn_or_stay(self, depth, timestamp):
+        """A child; if none has ever started and this one cannot, track here from now on."""
+        try:
+            return self._spawn()
+        except (OSError, EOFError, RuntimeError, pickle.UnpicklingError) as exc:
+            if self.pid is not None and self.tracked:
+                raise
+            self.in_process = f"the tracker process could not start ({exc}): tracking in a thread"
+            self.last_error = self.in_process
+            self._child = None
+            self._track_here(depth, timestamp)
+            return None
+
+    def _track_here(self, depth, timestamp):
+        start = time.perf_counter()
+        kind, payload = track_one(self.tracker, self.unit, depth, timestamp)
+        self._note(kind, payload if kind == "error" else (payload, time.perf_counter() - start))
+
+    def _note(self, kind, payload):
+        if kind == "samples":
+            samples, busy = payload
+            self.busy += busy
+            self.tracked += 1
+            self.users = [s.user_id for s in samples]
+            if samples:
+                put_newest(self.results, samples)
+        else:
+            self.failed += 1
+            self.last_error = payload
+
+    def _run(self):
+        child = None
+        while True:
+            with self._cond:
+                while self._slot is None and not self._stop:
+                    self._cond.wait(IDLE_WAIT)
+                if self._stop:
+                    return
+                depth, timestamp = self._slot
+                self._slot = None
+            if self.in_process:
+                self._track_here(depth, timestamp)
+                continue
+            try:
+                if child is None:
+                    child = self._spawn_or_stay(depth, timestamp)
+                    if child is None:
+                        continue
+                kind, payload = _exchange(child, depth, timestamp)
+            except (OSError, EOFError, RuntimeError, pickle.UnpicklingError) as exc:
+                if self._stop:
+                    return
+                code = None if child is None else _end(child)
+                self.failed += 1
+                self.last_error = f"tracker process ended ({exc}; exit code {code}); starting it again"
+                if child is not None:
+                    self.restarts += 1
+                child = self._child = None
+                time.sleep(RESTART_AFTER)
+                continue
+            self._note(kind, payload)
+
+
+def track_one(tracker, unit, depth, timestamp):
+    """("samples", list) or ("error", message): one frame tracked, its errors caught."""
+    try:
+        return "samples", tracker.process(depth, unit, timestamp)
+    except ZZError as exc:
+        return "error", str(exc)
+    except Exception as exc:      # a tracker bug must not end live tracking
+        traceback.print_exc()
+        return "error", f"tracker error: {exc!r}"
+
+
+def _exchange(child, depth, timestamp):
+    """Send one frame (a header, then the array's bytes), wait for its reply."""
+    depth = np.asarray(depth)
+    if depth.dtype.hasobject:
+        raw, header = b"", (None, pickle.dumps(depth), float(timestamp))
+    else:
+        raw = np.ascontiguousarray(depth).tobytes()
+        header = (depth.shape, depth.dtype.str, float(timestamp))
+    blob = pickle.dumps(header, protocol=pickle.HIGHEST_PROTOCOL)
+    child.stdin.write(SIZE.pack(len(blob)) + blob + SIZE.pack(len(raw)))
+    child.stdin.write(raw)
+    child.stdin.flush()
+    return _read_reply(child.stdout)
+
+
+def read_message(stream):
+    """One length-prefixed block from a pipe."""
+    (size,) = SIZE.unpack(_read_exactly(stream, SIZE.size))
+    return _read_exactly(stream, size)
+
+
+def write_message(stream, blob):
+    stream.write(SIZE.pack(len(blob)) + blob)
+    stream.flush()
+
+
+def _read_reply(stream):
+    return pickle.loads(read_message(stream))
+
+
+def _read_exactly(stream, size):
+    data = stream.read(size) if size else b""
+    if data is None or len(data) != size:
+        raise EOFError("the tracker process closed its output")
+    return data
+
+
+def _end(child, wait=0.5):
+    """The child's exit code, killing it if it has not ended within `wait` s."""
+    try:
+        return child.wait(wait)
+    except subprocess.TimeoutExpired:
+        child.kill()
+        return child.wait()
+
+
+def _close(stream):
+    try:
+        stream.close()
+    except OSError:
+        pass

@@ -1,0 +1,35 @@
+"""The tracker process's main loop (started by tracker/process.py): frames in on stdin,
+skeletons out on stdout, each frame's errors sent back rather than ending the process."""
+
+import pickle
+import sys
+import time
+
+import numpy as np
+
+from .process import read_message, track_one, write_message
+
+
+def main():
+    inp, out = sys.stdin.buffer, sys.stdout.buffer
+    sys.stdout = sys.stderr          # a stray print must not corrupt the replies
+    tracker, unit = pickle.loads(read_message(inp))
+    _reply(out, "ready", None)
+    while True:
+        try:
+            shape, dtype, timestamp = pickle.loads(read_message(inp))
+            raw = read_message(inp)
+        except EOFError:
+            return
+        start = time.perf_counter()
+        try:
+            depth = pickle.loads(dtype) if shape is None else np.frombuffer(raw, dtype).reshape(shape)
+        except (ValueError, TypeError, pickle.UnpicklingError) as exc:
+            _reply(out, "error", f"a depth frame arrived damaged: {exc}")
+            continue
+        kind, payload = track_one(tracker, unit, depth, timestamp)
+        _reply(out, kind, payload if kind == "error" else (payload, time.perf_counter() - start))
+
+
+def _reply(out, kind, payload):
+    write_message(out, pickle.dumps((kind, payload), protocol=pickle.HIGHEST_PROTOCOL))
