@@ -20,11 +20,19 @@ through the USB driver; the tracker runs in its worker thread; the main thread c
 source's refresh() on a 60 Hz timer, as the viewport's modal timer does. Needs ../shared/data."""
 
 import argparse
+import os
 import platform
 import sys
 import threading
 import time
 from pathlib import Path
+
+# The tracker's own process (tracker/process.py) runs numpy's BLAS on one thread; so does this
+# benchmark unless told otherwise (set before numpy is imported)
+BLAS_THREADS = "default" if "--blas-threads=default" in sys.argv else "1"
+if BLAS_THREADS == "1":
+    for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "VECLIB_MAXIMUM_THREADS"):
+        os.environ[_name] = "1"
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
@@ -203,6 +211,8 @@ def render(real, synth, ui, note):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", default="real," + ",".join(SEQUENCES) + ",ui")
+    ap.add_argument("--blas-threads", choices=("1", "default"), default="1",
+                    help="numpy's BLAS threads (1: as in the tracker's process; write it --blas-threads=default)")
     ap.add_argument("--frames", type=int, default=None, help="first N frames of each sequence")
     ap.add_argument("--no-write", action="store_true", help="do not update docs/benchmarks.md")
     ap.add_argument("--save", default=None, help="save the rendered sequences (.npz, see "
@@ -242,7 +252,7 @@ def main(argv=None):
             print(f"UI thread, tracker in a {u['track_in']}: median {u['median']:.3f} ms, p95 {u['p95']:.3f} ms, "
                   f"tracker {u['tracked fps']:.1f} fps, on the UI thread {u['on the UI thread']}", flush=True)
     note = (f"Python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, one process on "
-            f"a shared 2-core machine; `python scripts/bench_tracker.py`"
+            f"a shared 2-core machine, numpy's BLAS on {'one thread (as in the tracker process)' if BLAS_THREADS == '1' else 'its default threads'}; `python scripts/bench_tracker.py`"
             + (f" --frames {args.frames}" if args.frames else "") + f", {time.strftime('%Y-%m-%d')}.")
     if not args.no_write:
         write_section(REPO / "docs" / "benchmarks.md", START, END,

@@ -20,6 +20,9 @@ from zzavatar_addon.evaluation.synthetic import render_sequence  # noqa: E402
 from ..conftest import SAMPLES, shared_file  # noqa: E402
 from ..tracker.helpers import NotingTracker, back_and_forth, note_frames  # noqa: E402
 
+# the emulated sensor at a quarter of real time: the tracker sees every frame even on a loaded
+# machine (how fast it tracks is the benchmark's business; this checks what it finds)
+SENSOR_RATE = 0.25
 LIMBS = ("ELBOW_LEFT", "WRIST_LEFT", "ELBOW_RIGHT", "WRIST_RIGHT", "KNEE_LEFT", "ANKLE_LEFT",
          "KNEE_RIGHT", "ANKLE_RIGHT", "HEAD")
 
@@ -31,7 +34,7 @@ def test_emulated_kinect_drives_the_avatar_along_the_true_motion():
     tracker = NotingTracker()
     armature, _, _ = import_avatar(bpy.context, SAMPLES / "humanoid" / "humanoid.obj")
     armature.zzavatar.filter = "none"
-    backend = EmulatedBackend(EmulatedKinect(ArrayFrames(frames), clock=EmuClock(1.0)))
+    backend = EmulatedBackend(EmulatedKinect(ArrayFrames(frames), clock=EmuClock(SENSOR_RATE)))
     source = KinectPoseSource(KinectSource(backend=backend, video=False), tracker=tracker)
     frame_of = note_frames(source, [f[::2, ::2] for f in frames])
     rt = runtime.start(bpy.context, source=source)

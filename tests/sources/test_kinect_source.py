@@ -47,8 +47,8 @@ class CountingTracker:
 
 
 def test_each_new_depth_frame_goes_to_the_tracker_at_most_once_at_320x240():
-    tracker = CountingTracker()
-    source = KinectPoseSource(tracker=tracker, emulate=True)
+    tracker = CountingTracker()            # in a thread, so that its notes are kept here
+    source = KinectPoseSource(tracker=tracker, emulate=True, track_in="thread")
     source.start()
     got = []
     try:

@@ -20,6 +20,9 @@ emulator = pytest.importorskip("zzavatar_addon.kinect.emulator")
 from zzavatar_addon.kinect.emulator import ArrayFrames, EmuClock  # noqa: E402
 from zzavatar_addon.kinect.source import KinectSource  # noqa: E402
 
+# the emulated sensor at a quarter of real time: the tracker sees every frame even on a loaded
+# machine (how fast it tracks is the benchmark's business; this checks what it finds)
+SENSOR_RATE = 0.25
 BONES = [(INDEX[template().names[p]], j) for j, p in enumerate(template().parent_index)
          if p >= 0 and template().names[j] in (
              "ELBOW_LEFT", "WRIST_LEFT", "ELBOW_RIGHT", "WRIST_RIGHT", "KNEE_LEFT",
@@ -31,7 +34,7 @@ def test_emulator_to_skeleton_off_the_ui_thread(track_in):
     data = shared_file("bvh", "cmu_13_26_wave.bvh").parents[1]
     seq = render_sequence("wave", data, frames=72)
     frames, truth = back_and_forth(seq)
-    kinect = emulator.EmulatedKinect(ArrayFrames(frames), clock=EmuClock(1.0))
+    kinect = emulator.EmulatedKinect(ArrayFrames(frames), clock=EmuClock(SENSOR_RATE))
     backend = emulator.EmulatedBackend(kinect)
     tracker = NotingTracker()
     src = KinectPoseSource(KinectSource(backend=backend, video=False), tracker=tracker, track_in=track_in)

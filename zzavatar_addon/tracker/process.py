@@ -7,6 +7,7 @@ over its stdin and skeletons come back over its stdout. One frame is in flight a
 newer frames replace the one waiting, as in the thread."""
 
 import json
+import os
 import pickle
 import queue
 import struct
@@ -26,6 +27,10 @@ from .worker import RESULTS, IDLE_WAIT
 PACKAGE = __package__.rpartition(".")[0]          # zzavatar_addon, or bl_ext.user_default.zzavatar
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
 SIZE = struct.Struct("<I")                         # length of the pickled message that follows
+# numpy's BLAS splits even the fit's 250x63 products over threads: on two cores shared with
+# Blender that made the fit 5 times slower (measured, scripts/bench_tracker.py), so one thread
+ONE_BLAS_THREAD = {name: "1" for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
+                                          "VECLIB_MAXIMUM_THREADS")}
 RESTART_AFTER = 1.0                                # s before a child that died is started again
 START_TIMEOUT = 60.0                               # s for the child to import numpy and the tracker
 
@@ -119,7 +124,8 @@ class TrackerProcess:
                "init": str(PACKAGE_DIR / "__init__.py")}
         flags = getattr(subprocess, "CREATE_NO_WINDOW", 0)
         child = subprocess.Popen([sys.executable, "-c", _BOOT, json.dumps(cfg)], stdin=subprocess.PIPE,
-                                 stdout=subprocess.PIPE, creationflags=flags)
+                                 stdout=subprocess.PIPE, creationflags=flags,
+                                 env={**os.environ, **ONE_BLAS_THREAD})
         self._child, self.pid = child, child.pid
         write_message(child.stdin, pickle.dumps((self.tracker, self.unit), protocol=pickle.HIGHEST_PROTOCOL))
         kind, payload = _read_reply(child.stdout)
