@@ -2,8 +2,10 @@
 frame, it survives bad ones, and a process that dies is replaced."""
 
 import os
+import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -155,3 +157,33 @@ def _gone(pid):
     except ProcessLookupError:
         return True
     return False
+
+
+def test_a_process_works_for_the_package_installed_as_an_extension(tmp_path, raw):
+    """Installed, the package is bl_ext.user_default.zzavatar (packages the child's Python does not
+    have): the child imports it under that name, and the skeletons come back."""
+    import importlib
+    root = tmp_path / "bl_ext" / "user_default"
+    root.mkdir(parents=True)
+    (tmp_path / "bl_ext" / "__init__.py").write_text("")
+    (root / "__init__.py").write_text("")
+    (root / "zzavatar").symlink_to(Path(tracker_process.__file__).resolve().parents[1], target_is_directory=True)
+    sys.path.insert(0, str(tmp_path))
+    try:
+        installed = importlib.import_module("bl_ext.user_default.zzavatar.tracker.process")
+        tracker = importlib.import_module("bl_ext.user_default.zzavatar.tracker.tracker").Tracker()
+        assert installed.PACKAGE == "bl_ext.user_default.zzavatar"
+        worker = installed.TrackerProcess(tracker, "disparity")
+        worker.start()
+        try:
+            worker.submit(raw, 1.0)
+            assert _wait(lambda: worker.tracked == 1), worker.last_error
+        finally:
+            worker.stop()
+        samples = worker.drain()
+        assert not worker.in_process and len(samples) == 1
+        assert type(samples[0]).__module__ == "bl_ext.user_default.zzavatar.motion.sample"
+    finally:
+        sys.path.remove(str(tmp_path))
+        for name in [m for m in sys.modules if m == "bl_ext" or m.startswith("bl_ext.")]:
+            del sys.modules[name]
