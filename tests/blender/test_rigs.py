@@ -327,3 +327,41 @@ def test_live_session_drives_a_mapped_rig_beside_a_sample_avatar(tmp_path):
         assert arm_angle() < 15.0
     finally:
         runtime.stop()
+
+
+def _mixamo_from_bvh(tmp_path):
+    """The Mixamo-named skeleton through Blender's BVH importer (an armature with its own action)."""
+    bpy.ops.import_anim.bvh(filepath=str(shared_file("bvh", "mixamo_names_freebvh.bvh")))
+    arm = next(o for o in bpy.data.objects if o.type == "ARMATURE")
+    make_rig_avatar(arm)
+    return arm
+
+
+def _kaykit_through_fbx(tmp_path):
+    """The KayKit character written by Blender's FBX exporter (Y-up, its own bone axes) and read back."""
+    import_character(bpy.context, rig_path("kaykit"))
+    path = tmp_path / "kaykit.fbx"
+    bpy.ops.export_scene.fbx(filepath=str(path), add_leaf_bones=False, primary_bone_axis="X",
+                             secondary_bone_axis="-Z")
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    arm, _ = import_character(bpy.context, path)
+    return arm
+
+
+@pytest.mark.parametrize("make", [_mixamo_from_bvh, _kaykit_through_fbx], ids=["mixamo bvh", "kaykit fbx"])
+def test_other_ways_in(make, tmp_path):
+    arm = make(tmp_path)
+    scene = bpy.context.scene
+    scene.render.fps = RATE
+    bone_map = stored_map(arm)
+    expected = {"ELBOW_LEFT": ("mixamorig:LeftForeArm", "lowerarm.l"), "KNEE_RIGHT": ("mixamorig:RightLeg", "lowerleg.r"),
+                "HEAD": ("mixamorig:Head", "head")}
+    for joint, names in expected.items():
+        assert bone_map.bones[joint] in names
+    source = shared_file("bvh", MOTIONS["wave"])
+    bake_take(arm, source, scene=scene)
+    errors, hips, _ = measure(arm, source, scene, step=4)
+    every = np.concatenate(list(errors.values()))
+    print(f"\n{make.__name__} Blender {bpy.app.version_string}: limb error median {np.median(every):.4f} "
+          f"p95 {np.percentile(every, 95):.4f} deg")
+    assert np.median(every) < 2.0 and np.percentile(every, 95) < 5.0 and hips < 0.05

@@ -51,7 +51,7 @@ def _load_rig(bpy, path, preset):
 
 
 def _one(bpy, source, args, out):
-    from ..blender.bake import bake_take, export_action_bvh
+    from ..blender.bake import bake_take
     from .play import registered
     source = Path(source)
 
@@ -67,7 +67,11 @@ def _one(bpy, source, args, out):
         bpy.ops.wm.save_as_mainfile(filepath=str(blend.resolve()))
         done = [blend.name]
         if args.export == "bvh":
-            export_action_bvh(arm, action, outdir / f"{source.stem}.bvh", scene=scene)
+            for o in bpy.context.view_layer.objects:
+                o.select_set(o is arm)
+            bpy.context.view_layer.objects.active = arm
+            bpy.ops.export_anim.bvh(filepath=str((outdir / f"{source.stem}.bvh").resolve()), frame_start=lo,
+                                    frame_end=hi)
             done.append(f"{source.stem}.bvh")
         elif args.export == "fbx":
             bpy.ops.export_scene.fbx(filepath=str((outdir / f"{source.stem}.fbx").resolve()), bake_anim=True)

@@ -76,6 +76,11 @@ class RigAvatar:
         for role, b in m.items():
             if role in DRIVE:
                 self.drive[b] = INDEX[DRIVE[role]]
+        # ... and so the template bone whose rotation it has: its own, else its nearest driven ancestor's.
+        self.follows = self.drive.copy()
+        for b, p in enumerate(rig.parents):
+            if self.follows[b] < 0 and p >= 0:
+                self.follows[b] = self.follows[p]
         # Y-up template space -> armature space, for rotations (as a quaternion) and translations.
         self.to_armature = self.facing.T @ _Y_TO_Z
         self._g = qt.from_matrix(self.to_armature)
@@ -155,14 +160,8 @@ class RigAvatar:
         world = self.solver_rig.world_from_local(np.asarray(local, dtype=np.float64))
         g = np.broadcast_to(self._g, world.shape)
         arm = qt.mul(g, qt.mul(world, qt.conj(g)))
-        out = np.empty(arm.shape[:-2] + (len(self.rig), 4))
-        for b, p in enumerate(self.rig.parents):
-            if self.drive[b] >= 0:
-                out[..., b, :] = arm[..., self.drive[b], :]
-            elif p >= 0:
-                out[..., b, :] = out[..., p, :]
-            else:
-                out[..., b, :] = qt.IDENTITY
+        out = arm[..., np.maximum(self.follows, 0), :]
+        out[..., self.follows < 0, :] = qt.IDENTITY
         return out
 
     def pose_quaternions(self, local):
