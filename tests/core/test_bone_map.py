@@ -121,6 +121,20 @@ CONVENTIONS = {
             "Head": "頭", "LeftShoulder": "左肩", "LeftArm": "左腕", "LeftForeArm": "左ひじ",
             "LeftHand": "左手首", "LeftUpLeg": "左足", "LeftLeg": "左ひざ", "LeftFoot": "左足首",
             "LeftToeBase": "左つま先"},
+    "daz": {"Hips": "hip", "Spine": "abdomenLower", "Spine1": "abdomenUpper", "Spine2": "chestUpper",
+            "Neck": "neckLower", "Head": "head", "LeftShoulder": "lCollar", "LeftArm": "lShldrBend",
+            "LeftForeArm": "lForearmBend", "LeftHand": "lHand", "LeftUpLeg": "lThighBend", "LeftLeg": "lShin",
+            "LeftFoot": "lFoot", "LeftToeBase": "lToe"},
+    "character_creator": {"Hips": "CC_Base_Hip", "Spine": "CC_Base_Waist", "Spine1": "CC_Base_Spine01",
+                          "Spine2": "CC_Base_Spine02", "Neck": "CC_Base_NeckTwist01", "Head": "CC_Base_Head",
+                          "LeftShoulder": "CC_Base_L_Clavicle", "LeftArm": "CC_Base_L_Upperarm",
+                          "LeftForeArm": "CC_Base_L_Forearm", "LeftHand": "CC_Base_L_Hand",
+                          "LeftUpLeg": "CC_Base_L_Thigh", "LeftLeg": "CC_Base_L_Calf", "LeftFoot": "CC_Base_L_Foot",
+                          "LeftToeBase": "CC_Base_L_ToeBase"},
+    "auto_rig_pro": {"Hips": "root.x", "Spine": "spine_01.x", "Spine1": "spine_02.x", "Spine2": "spine_03.x",
+                     "Neck": "neck.x", "Head": "head.x", "LeftShoulder": "shoulder.l", "LeftArm": "arm_stretch.l",
+                     "LeftForeArm": "forearm_stretch.l", "LeftHand": "hand.l", "LeftUpLeg": "thigh_stretch.l",
+                     "LeftLeg": "leg_stretch.l", "LeftFoot": "foot.l", "LeftToeBase": "toes_01.l"},
 }
 _RIGHT = {"clavicle_l": "clavicle_r", "upperarm_l": "upperarm_r", "lowerarm_l": "lowerarm_r", "hand_l": "hand_r",
           "thigh_l": "thigh_r", "calf_l": "calf_r", "foot_l": "foot_r", "ball_l": "ball_r"}
@@ -129,6 +143,10 @@ _RIGHT = {"clavicle_l": "clavicle_r", "upperarm_l": "upperarm_r", "lowerarm_l": 
 def _right(name):
     if name in _RIGHT:
         return _RIGHT[name]
+    if name[:1] == "l" and name[1:2].isupper():
+        return "r" + name[1:]
+    if name.endswith(".l"):
+        return name[:-2] + ".r"
     return name.replace(" L ", " R ").replace("_L_", "_R_").replace("左", "右")
 
 

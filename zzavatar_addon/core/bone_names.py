@@ -19,10 +19,10 @@ PREFIXES = ("mixamorig", "def", "org", "bip01", "bip001", "bip", "ccbase", "jbip
 PATTERNS = {
     "WAIST": (("hips", "hip", "pelvis", "下半身", "腰", "cog"), ()),
     "HEAD": (("head", "頭"), ()),
-    "NECK": (("neck", "neck1", "neck01", "首"), ()),
-    "TORSO": (("upperchest", "chest", "spine2", "spine3", "上半身2", "ribcage"), ()),
-    "ROOT": (("spine", "spine1", "spine01", "lowerback", "abdomen", "上半身"), ()),
-    "SHOULDER": (("upperarm", "uparm", "arm", "腕", "bicep"), ("upperarm",)),
+    "NECK": (("neck", "neck1", "neck01", "necklower", "首"), ()),
+    "TORSO": (("upperchest", "chest", "chestupper", "spine2", "spine3", "上半身2", "ribcage"), ()),
+    "ROOT": (("spine", "spine1", "spine01", "lowerback", "abdomen", "abdomenlower", "上半身"), ()),
+    "SHOULDER": (("upperarm", "uparm", "arm", "腕", "bicep", "shldrbend", "shldr"), ("upperarm",)),
     "ELBOW": (("forearm", "lowerarm", "elbow", "loarm", "ひじ", "forearmroll"), ("forearm", "lowerarm")),
     "WRIST": (("wrist", "hand", "手首"), ()),
     "HAND": (("handmiddle1", "middle1", "middleproximal", "middle01", "fmiddle01", "middlefinger1",
@@ -31,7 +31,7 @@ PATTERNS = {
               ("index1", "indexproximal", "index01")),
     "THUMB": (("handthumb1", "thumb1", "thumbproximal", "thumbmetacarpal", "thumb01", "thumb", "親指0",
                "親指1"), ("thumb1", "thumbmetacarpal", "thumb01")),
-    "HIP": (("upleg", "upperleg", "thigh", "uleg", "足", "hip"), ("upperleg", "upleg", "thigh")),
+    "HIP": (("upleg", "upperleg", "thigh", "thighbend", "uleg", "足", "hip"), ("upperleg", "upleg", "thigh")),
     "KNEE": (("leg", "lowerleg", "shin", "calf", "knee", "loleg", "ひざ"), ("lowerleg", "shin", "calf")),
     "ANKLE": (("foot", "ankle", "足首"), ()),
     "FOOT": (("toebase", "toe", "toes", "toe0", "ball", "つま先"), ("toe",)),
@@ -41,13 +41,16 @@ SIDED = ("SHOULDER", "ELBOW", "WRIST", "HAND", "INDEX", "THUMB", "HIP", "KNEE", 
 _SUFFIX = re.compile(r"(?:[._\- ])([LlRr])(?:[._\- ]?\d+)?$")          # upper_arm.L, hand_l, thigh.L.001
 _PREFIX = re.compile(r"^([LlRr])(?:[._\- ])")                         # L_Arm, l-hand
 _INNER = re.compile(r"(?:^|[._\- ])([LlRr])(?:[._\- ])")               # Bip01 L Thigh, J_Bip_L_UpperArm
-_CAMEL = re.compile(r"^([LR])(?=[A-Z])")                              # LThumb, LHipJoint
+_CAMEL = re.compile(r"^([LRlr])(?=[A-Z])")                           # LThumb, LHipJoint, lShldrBend (Daz)
+_CENTRE = re.compile(r"[._](x|C|M)$")                                 # Auto-Rig Pro's head.x, spine_C
 _WORD = re.compile(r"(left|right)", re.IGNORECASE)
 
 
 def split_side(name):
     """(side, name without its side marker): side LEFT, RIGHT or CENTRE."""
     name = name.rsplit(":", 1)[-1]                                     # mixamorig:LeftArm
+    if _CENTRE.search(name):
+        return CENTRE, _CENTRE.sub("", name)
     for ch, side in (("左", LEFT), ("右", RIGHT)):
         if ch in name:
             return side, name.replace(ch, "")
@@ -67,6 +70,8 @@ def core_name(name):
     _, rest = split_side(name)
     n = re.sub(r"[._\- ]\d{3}$", "", rest)                              # Blender's .001 copies
     n = "".join(c for c in n.lower() if c not in "_ -.")
+    if n.endswith("stretch") and len(n) > len("stretch"):
+        n = n[:-len("stretch")]
     for prefix in PREFIXES:
         if n.startswith(prefix) and len(n) > len(prefix):
             n = n[len(prefix):]
