@@ -320,6 +320,12 @@ def test_live_session_drives_a_mapped_rig_beside_a_sample_avatar(tmp_path):
             return np.degrees(np.arccos(np.dot(a, r) / np.linalg.norm(a) / np.linalg.norm(r)))
 
         assert arm_angle() > 20.0
+        # The travel is scaled by the rig's hip height over the user's, measured from the samples seen.
+        driver = rt.drivers[rig.name]
+        users = np.array([s.positions for s in next(a for a in rt.session.avatars if a.name == rig.name).history])
+        assert driver.source_measured and driver.translation_scale == pytest.approx(leg_scale(avatar, users),
+                                                                                   rel=0.2)
+        assert 0.2 < driver.translation_scale < 0.8          # a chibi rig's short legs against an adult's
         # ... and after calibrating on the user's stance, the rig keeps its own T-pose in that stance.
         assert runtime.calibrate() == 2
         assert isinstance(next(a for a in rt.session.avatars if a.name == rig.name).pipeline.solver, Retargeter)
@@ -365,3 +371,14 @@ def test_other_ways_in(make, tmp_path):
     print(f"\n{make.__name__} Blender {bpy.app.version_string}: limb error median {np.median(every):.4f} "
           f"p95 {np.percentile(every, 95):.4f} deg")
     assert np.median(every) < 2.0 and np.percentile(every, 95) < 5.0 and hips < 0.05
+
+
+def test_a_foreign_armature_not_yet_mapped_says_what_to_do():
+    from zzavatar_addon.blender import runtime
+    from zzavatar_addon.sources.files import TakeSource
+
+    from ..conftest import SAMPLES
+    bpy.ops.import_scene.gltf(filepath=str(rig_path("metarig")))
+    with pytest.raises(ZZError, match="use Make ZZavatar Avatar"):
+        runtime.start(bpy.context, source=TakeSource(SAMPLES / "takes" / "sample_take.zztake", threaded=False))
+    assert runtime.current() is None

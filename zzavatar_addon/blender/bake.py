@@ -30,7 +30,6 @@ from ..core.errors import ZZError
 from ..core.rig import Rig, posed_rig_to_bvh
 from ..motion import quaternions as qt
 from ..motion.pose import pose_bone_values
-from ..motion.rig_avatar import leg_scale
 from ..session import catalog, offline
 from .rig_driver import RigDriver, driver_for
 from .keyframes import INTERPOLATIONS, action_pose, new_action, punch_in, scene_rate
@@ -49,7 +48,7 @@ def solve_take(armature, take, *, solver=catalog.DEFAULT_SOLVER, filters=None, z
                                                    progress=progress, per_sample=per_sample)
     if isinstance(driver, RigDriver):
         # The root's travel scaled by the rig's hip height over the source's.
-        driver.translation_scale = leg_scale(driver.avatar, np.asarray(motion.positions, dtype=np.float64))
+        driver.measure_source(motion.positions)
         quats, locs = driver.values(local, translation)
         return times, quats, locs, driver
     quats, locs, driver.origin = pose_bone_values(local, translation, driver.order, driver.rest, driver.roots,

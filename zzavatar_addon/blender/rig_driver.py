@@ -8,7 +8,7 @@ from ..core.errors import ZZError
 from ..core.gltf_skeleton import read_gltf_json, vrm_humanoid, node_names
 from ..core.rig import Rig
 from ..core.skeleton import INDEX, JOINTS, template
-from ..motion.rig_avatar import RigAvatar, axis_angle_values, euler_values
+from ..motion.rig_avatar import RigAvatar, axis_angle_values, euler_values, leg_scale
 
 QUATERNION, AXIS_ANGLE = "QUATERNION", "AXIS_ANGLE"
 _TEMPLATE_HIP = float(template().position("WAIST")[1] - template().position("ANKLE_LEFT")[1])
@@ -111,7 +111,8 @@ class RigDriver:
         self.roots[self.pose_index[self.avatar.top]] = True
         sk = self.skeleton.positions
         rig_hip = sk[INDEX["WAIST"], 1] - min(sk[INDEX["ANKLE_LEFT"], 1], sk[INDEX["ANKLE_RIGHT"], 1])
-        self.translation_scale = float(rig_hip / _TEMPLATE_HIP)   # live: a source of the template's size
+        self.translation_scale = float(rig_hip / _TEMPLATE_HIP)   # until the source is measured: the template's size
+        self.source_measured = False
         self.origin = None
         self.follow = True
         self.rest_values = self._current()
@@ -127,6 +128,11 @@ class RigDriver:
             pb.foreach_get(prop, a)
             out[prop] = a
         return out
+
+    def measure_source(self, positions):
+        """The root motion's scale from the source's hip height in these template points (F, 25, 3)."""
+        self.translation_scale = leg_scale(self.avatar, np.asarray(positions, dtype=np.float64))
+        self.source_measured = True
 
     def values(self, local, translation):
         """Pose-bone quaternions (N, P, 4) and locations (N, P, 3) in pose.bones order for solved locals (N, 25, 4)
@@ -178,4 +184,8 @@ def driver_for(obj):
     if len(obj.zzavatar.bone_map):
         return RigDriver(obj)
     from .driver import AvatarDriver
-    return AvatarDriver(obj)
+    try:
+        return AvatarDriver(obj)
+    except ZZError as exc:
+        raise ZZError(f"{exc.message}; for a rig made elsewhere select it and use Make ZZavatar Avatar "
+                      "(or untick Driven)") from None

@@ -78,7 +78,10 @@ def start(context, source=None):
         driver.follow = obj.zzavatar.follow_position
         pipeline = build_pipeline(driver.skeleton, **pipeline_settings(obj.zzavatar))
         uid = obj.zzavatar.user_id
-        session.add_avatar(DrivenAvatar(obj.name, pipeline, driver.apply, None if uid < 0 else uid))
+        avatar = DrivenAvatar(obj.name, pipeline, driver.apply, None if uid < 0 else uid)
+        if hasattr(driver, "measure_source"):
+            avatar.apply = _measuring(driver, avatar)
+        session.add_avatar(avatar)
         drivers[obj.name] = driver
     session.start()
     _runtime = Runtime(session, drivers, scene)
@@ -88,6 +91,15 @@ def start(context, source=None):
         scene.zzavatar.active_avatar = armatures[0]
     overlay.sync(scene, _runtime)
     return _runtime
+
+
+def _measuring(driver, avatar):
+    """A rig's apply that first takes the root motion's scale from the user's hip height in the samples seen."""
+    def apply(pose):
+        if not driver.source_measured and avatar.history:
+            driver.measure_source([s.positions for s in avatar.history])
+        driver.apply(pose)
+    return apply
 
 
 def tick(context):
@@ -161,6 +173,7 @@ def calibrate():
         driver.origin = None
         if hasattr(driver, "translation_scale"):
             driver.translation_scale = 1.0      # the Retargeter scales the travel by leg lengths itself
+            driver.source_measured = True
         done += 1
     if not done:
         raise ZZError("no user seen yet: stand in front of the sensor, then calibrate")
