@@ -9,20 +9,15 @@ newer frames replace the one waiting, as in the thread."""
 import json
 import os
 import pickle
-import queue
 import struct
 import subprocess
 import sys
-import threading
 import time
-import traceback
 from pathlib import Path
 
 import numpy as np
 
-from ..core.errors import ZZError
-from ..core.queues import drain, put_newest
-from .worker import RESULTS, IDLE_WAIT
+from .worker import TrackerWorker
 
 PACKAGE = __package__.rpartition(".")[0]          # zzavatar_addon, or bl_ext.user_default.zzavatar
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
@@ -32,7 +27,7 @@ SIZE = struct.Struct("<I")                         # length of the pickled messa
 ONE_BLAS_THREAD = {name: "1" for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
                                           "VECLIB_MAXIMUM_THREADS")}
 RESTART_AFTER = 1.0                                # s before a child that died is started again
-START_TIMEOUT = 60.0                               # s for the child to import numpy and the tracker
+SPAWN_ERRORS = (OSError, EOFError, RuntimeError, pickle.UnpicklingError)
 
 _BOOT = (
     "import importlib, importlib.util, json, sys, types\n"
@@ -51,7 +46,7 @@ _BOOT = (
 )
 
 
-class TrackerProcess:
+class TrackerProcess(TrackerWorker):
     """Runs tracker.process(depth, unit, timestamp) in a child process on the newest frame submitted.
 
     The tracker object is pickled to the child when it starts (and again if the child has to be
@@ -59,65 +54,54 @@ class TrackerProcess:
     counts children that died and were replaced. Where no child can be started at all, the
     tracker runs in the courier thread instead (`in_process` then says why)."""
 
+    thread_name = "zzavatar-tracker-courier"
+
     def __init__(self, tracker, unit, clock=time.monotonic):
-        self.tracker = tracker
-        self.unit = unit
-        self.clock = clock
-        self.results = queue.Queue(maxsize=RESULTS)
-        self.tracked = 0
-        self.dropped = 0
-        self.failed = 0
+        super().__init__(tracker, unit, clock)
         self.restarts = 0
-        self.last_error = ""
-        self.busy = 0.0
-        self.users = []
         self.pid = None
         self.in_process = ""
-        self._slot = None
-        self._cond = threading.Condition()
-        self._stop = False
-        self._thread = None
         self._child = None
-
-    @property
-    def running(self):
-        return self._thread is not None and self._thread.is_alive()
-
-    def start(self):
-        """Start the courier thread, which starts the child (again after stop())."""
-        if self.running:
-            return
-        self._stop = False
-        self._thread = threading.Thread(target=self._run, name="zzavatar-tracker-courier", daemon=True)
-        self._thread.start()
 
     def stop(self, timeout=2.0):
         """Stop the courier and end the child (closing its input ends it; killed if it lingers)."""
-        with self._cond:
-            self._stop = True
-            self._cond.notify()
         child = self._child
         if child is not None:
             _close(child.stdin)
-        if self._thread is not None:
-            self._thread.join(timeout)
-        self._thread = None
+        super().stop(timeout)
         if child is not None:
             _end(child, timeout)
             _close(child.stdout)
         self._child = None
 
-    def submit(self, depth, timestamp):
-        """Hand over the newest depth frame (the array must not be written afterwards)."""
-        with self._cond:
-            if self._slot is not None:
-                self.dropped += 1
-            self._slot = (depth, timestamp)
-            self._cond.notify()
-
-    def drain(self):
-        """Every finished frame's PoseSamples, oldest frame first, as one flat list."""
-        return [s for samples in drain(self.results) for s in samples]
+    def _track(self, depth, timestamp):
+        if self.in_process:
+            return super()._track(depth, timestamp)
+        child = self._child
+        try:
+            if child is None:
+                try:
+                    child = self._spawn()
+                except SPAWN_ERRORS as exc:
+                    if self.pid is not None:
+                        raise
+                    self.in_process = f"the tracker process could not start ({exc}): tracking in a thread"
+                    self.last_error = self.in_process
+                    return super()._track(depth, timestamp)
+            kind, payload = _exchange(child, depth, timestamp)
+        except SPAWN_ERRORS as exc:
+            if self._stop:
+                return None, None, 0.0
+            code = None if child is None else _end(child)
+            if child is not None:
+                self.restarts += 1
+            self._child = None
+            time.sleep(RESTART_AFTER)
+            return "error", f"tracker process ended ({exc}; exit code {code}); starting it again", 0.0
+        if kind == "samples":
+            samples, busy = payload
+            return kind, samples, busy
+        return kind, payload, 0.0
 
     def _spawn(self):
         cfg = {"path": [p for p in sys.path if p], "package": PACKAGE, "dir": str(PACKAGE_DIR),
@@ -132,79 +116,6 @@ class TrackerProcess:
         if kind != "ready":
             raise RuntimeError(payload)
         return child
-
-    def _spawn_or_stay(self, depth, timestamp):
-        """A child; if none has ever started and this one cannot, track here from now on."""
-        try:
-            return self._spawn()
-        except (OSError, EOFError, RuntimeError, pickle.UnpicklingError) as exc:
-            if self.pid is not None and self.tracked:
-                raise
-            self.in_process = f"the tracker process could not start ({exc}): tracking in a thread"
-            self.last_error = self.in_process
-            self._child = None
-            self._track_here(depth, timestamp)
-            return None
-
-    def _track_here(self, depth, timestamp):
-        start = time.perf_counter()
-        kind, payload = track_one(self.tracker, self.unit, depth, timestamp)
-        self._note(kind, payload if kind == "error" else (payload, time.perf_counter() - start))
-
-    def _note(self, kind, payload):
-        if kind == "samples":
-            samples, busy = payload
-            self.busy += busy
-            self.tracked += 1
-            self.users = [s.user_id for s in samples]
-            if samples:
-                put_newest(self.results, samples)
-        else:
-            self.failed += 1
-            self.last_error = payload
-
-    def _run(self):
-        child = None
-        while True:
-            with self._cond:
-                while self._slot is None and not self._stop:
-                    self._cond.wait(IDLE_WAIT)
-                if self._stop:
-                    return
-                depth, timestamp = self._slot
-                self._slot = None
-            if self.in_process:
-                self._track_here(depth, timestamp)
-                continue
-            try:
-                if child is None:
-                    child = self._spawn_or_stay(depth, timestamp)
-                    if child is None:
-                        continue
-                kind, payload = _exchange(child, depth, timestamp)
-            except (OSError, EOFError, RuntimeError, pickle.UnpicklingError) as exc:
-                if self._stop:
-                    return
-                code = None if child is None else _end(child)
-                self.failed += 1
-                self.last_error = f"tracker process ended ({exc}; exit code {code}); starting it again"
-                if child is not None:
-                    self.restarts += 1
-                child = self._child = None
-                time.sleep(RESTART_AFTER)
-                continue
-            self._note(kind, payload)
-
-
-def track_one(tracker, unit, depth, timestamp):
-    """("samples", list) or ("error", message): one frame tracked, its errors caught."""
-    try:
-        return "samples", tracker.process(depth, unit, timestamp)
-    except ZZError as exc:
-        return "error", str(exc)
-    except Exception as exc:      # a tracker bug must not end live tracking
-        traceback.print_exc()
-        return "error", f"tracker error: {exc!r}"
 
 
 def _exchange(child, depth, timestamp):

@@ -7,7 +7,8 @@ import time
 
 import numpy as np
 
-from .process import read_message, track_one, write_message
+from .process import read_message, write_message
+from .worker import track_one
 
 
 def main():

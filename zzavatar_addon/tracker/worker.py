@@ -20,6 +20,8 @@ class TrackerWorker:
     `dropped`). A bad frame (a ZZError from the tracker) or an unexpected error is reported in
     `last_error` and the thread goes on with the next frame."""
 
+    thread_name = "zzavatar-tracker"
+
     def __init__(self, tracker, unit, clock=time.monotonic):
         self.tracker = tracker
         self.unit = unit
@@ -45,7 +47,7 @@ class TrackerWorker:
         if self.running:
             return
         self._stop = False
-        self._thread = threading.Thread(target=self._run, name="zzavatar-tracker", daemon=True)
+        self._thread = threading.Thread(target=self._run, name=self.thread_name, daemon=True)
         self._thread.start()
 
     def stop(self, timeout=2.0):
@@ -78,21 +80,30 @@ class TrackerWorker:
                     return
                 depth, timestamp = self._slot
                 self._slot = None
-            start = time.perf_counter()
-            try:
-                samples = self.tracker.process(depth, self.unit, timestamp)
-            except ZZError as exc:
+            kind, payload, busy = self._track(depth, timestamp)
+            self.busy += busy
+            if kind == "samples":
+                self.tracked += 1
+                self.users = [s.user_id for s in payload]
+                if payload:
+                    put_newest(self.results, payload)
+            elif kind == "error":
                 self.failed += 1
-                self.last_error = str(exc)
-                continue
-            except Exception as exc:      # a tracker bug must not end live tracking
-                self.failed += 1
-                self.last_error = f"tracker error: {exc!r}"
-                traceback.print_exc()
-                continue
-            finally:
-                self.busy += time.perf_counter() - start
-            self.tracked += 1
-            self.users = [s.user_id for s in samples]
-            if samples:
-                put_newest(self.results, samples)
+                self.last_error = payload
+
+    def _track(self, depth, timestamp):
+        """("samples", list, seconds) or ("error", message, seconds): one frame tracked here."""
+        start = time.perf_counter()
+        kind, payload = track_one(self.tracker, self.unit, depth, timestamp)
+        return kind, payload, time.perf_counter() - start
+
+
+def track_one(tracker, unit, depth, timestamp):
+    """("samples", list) or ("error", message): one frame tracked, its errors caught."""
+    try:
+        return "samples", tracker.process(depth, unit, timestamp)
+    except ZZError as exc:
+        return "error", str(exc)
+    except Exception as exc:      # a tracker bug must not end live tracking
+        traceback.print_exc()
+        return "error", f"tracker error: {exc!r}"
