@@ -55,16 +55,21 @@ def read_rig(obj):
     heads, tails = (np.array([float(str(v)) for v in a.astype(np.float32).ravel()]).reshape(-1, 3)
                     for a in (heads, tails))
     parents = [index[b.parent.name] if b.parent else -1 for b in bones]
-    order = _parent_first(parents)
+    order = parent_first(parents)
     slot = {old: new for new, old in enumerate(order)}
     return Rig([names[i] for i in order], heads[order], tails[order],
                [-1 if parents[i] < 0 else slot[parents[i]] for i in order])
 
 
-def _parent_first(parents):
+def parent_first(parents):
+    """Bone indices with every parent before its children."""
+    kids = [[] for _ in parents]
+    for k, p in enumerate(parents):
+        if p >= 0:
+            kids[p].append(k)
     order, stack = [], [i for i, p in enumerate(parents) if p < 0][::-1]
     while stack:
         i = stack.pop()
         order.append(i)
-        stack.extend([k for k, p in enumerate(parents) if p == i][::-1])
+        stack.extend(kids[i][::-1])
     return order

@@ -5,10 +5,11 @@ import numpy as np
 
 from ..core.bone_map import BoneMap, auto_map, require_humanoid
 from ..core.errors import ZZError
-from ..core.gltf_skeleton import read_gltf_json, vrm_humanoid, node_names
+from ..core.gltf_skeleton import node_names, read_gltf_json, vrm_humanoid
 from ..core.rig import Rig
 from ..core.skeleton import INDEX, JOINTS, template
 from ..motion.rig_avatar import RigAvatar, axis_angle_values, euler_values, leg_scale
+from .armature import parent_first
 
 QUATERNION, AXIS_ANGLE = "QUATERNION", "AXIS_ANGLE"
 _TEMPLATE_HIP = float(template().position("WAIST")[1] - template().position("ANKLE_LEFT")[1])
@@ -20,15 +21,7 @@ def armature_rig(obj):
     names = [b.name for b in bones]
     index = {n: i for i, n in enumerate(names)}
     parents = [index[b.parent.name] if b.parent else -1 for b in bones]
-    order, stack = [], [i for i, p in enumerate(parents) if p < 0][::-1]
-    kids = [[] for _ in names]
-    for i, p in enumerate(parents):
-        if p >= 0:
-            kids[p].append(i)
-    while stack:
-        i = stack.pop()
-        order.append(i)
-        stack.extend(kids[i][::-1])
+    order = parent_first(parents)
     slot = {old: new for new, old in enumerate(order)}
     heads = np.array([tuple(bones[i].head_local) for i in order]).reshape(-1, 3)
     tails = np.array([tuple(bones[i].tail_local) for i in order]).reshape(-1, 3)
