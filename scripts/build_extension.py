@@ -15,8 +15,9 @@ import tomllib
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-# Third-party wheels, pinned: pyusb is pure Python; libusb-package carries libusb per platform.
-WHEELS = ["pyusb==1.3.1", "libusb-package==1.0.30.1", "importlib_resources==7.1.0"]
+# Third-party wheels, pinned: pyusb and python-osc (the VMC source and sender's OSC) are pure
+# Python; libusb-package carries libusb per platform.
+WHEELS = ["pyusb==1.3.1", "libusb-package==1.0.30.1", "importlib_resources==7.1.0", "python-osc==1.10.2"]
 PLATFORMS = {"linux-x64": "manylinux_2_17_x86_64", "windows-x64": "win_amd64",
              "macos-arm64": "macosx_11_0_arm64", "macos-x64": "macosx_10_9_x86_64"}
 

@@ -39,6 +39,11 @@ from bl_ext.zztest.zzavatar.cli import play
 assert play.DEFAULT_AVATAR.is_file() and str(play.DEFAULT_AVATAR).startswith(sys.argv[1]), play.DEFAULT_AVATAR
 status = main(["play", str(play.SAMPLES / "takes" / "sample_take.zztake"), "--frames", "30"])
 print("play status", status)
+from bl_ext.zztest.zzavatar.sources.vmc import VmcSource   # python-osc, installed from the zip's wheel
+vmc = VmcSource(port=0)
+vmc.start()
+vmc.stop()
+print("vmc", vmc.status)
 """
 
 
@@ -71,6 +76,7 @@ def test_zips_per_platform_validate_install_and_run_play(tmp_path):
         assert "blender_manifest.toml" in names and "__init__.py" in names
         assert "sample_assets/humanoid/humanoid.obj" in names and "sample_assets/takes/sample_take.zztake" in names
         assert any(n.startswith("wheels/pyusb-") for n in names)
+        assert any(n.startswith("wheels/python_osc-") for n in names)
         libusb = [n for n in names if n.startswith("wheels/libusb_package-")]
         assert len(libusb) == 1 and tag in libusb[0], (platform, libusb)
         assert not any("__pycache__" in n for n in names)
@@ -100,3 +106,4 @@ def test_zips_per_platform_validate_install_and_run_play(tmp_path):
     assert "play status 0" in done.stdout and "30 ticks" in done.stdout, done.stdout + done.stderr
     wheels = next(line for line in done.stdout.splitlines() if line.startswith("wheels "))
     assert "'usb'" in wheels and "'libusb_package'" in wheels, wheels   # installed from the zip's wheels
+    assert "'pythonosc'" in wheels and "vmc stopped" in done.stdout, done.stdout

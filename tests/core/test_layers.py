@@ -16,7 +16,7 @@ PACKAGE = "zzavatar_addon"
 LAYERS = (
     ("core",),                           # formats, skeleton maths, errors
     ("motion", "kinect", "prepare"),     # samples, solvers, filters; the Kinect v1 USB driver; mesh to joints
-    ("takes", "tracker", "kinect.emulator"),   # takes on disk; depth -> skeleton; the emulated Kinect
+    ("takes", "tracker", "kinect.emulator", "vmc"),   # takes on disk; depth -> skeleton; the emulated Kinect; VMC over OSC
     ("sources",),                        # pose sources: files, the Kinect with its tracker
     ("session",),                        # the live session, pipelines from settings, offline solving
     ("blender",),                        # data-blocks, operators, panels

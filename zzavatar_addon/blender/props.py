@@ -12,6 +12,8 @@ SOURCE_ITEMS = (
     ("CSV", "Kinect v2 CSV", "A Kinect v2 body-tracking CSV: timestamp and 25 x (x, y, z, state)"),
     ("BVH", "BVH motion", "Any BVH motion, played as joint positions"),
     ("KINECT", "Kinect v1", "A Kinect v1 over USB (depth-based tracking)"),
+    ("VMC", "VMC sender", "Any tracker sending the VMC protocol (OSC over UDP): XR Animator, "
+                          "Webcam Motion Capture, ThreeDPoseTracker, MocapForAll, SlimeVR, mocopi ..."),
 )
 
 
@@ -85,6 +87,12 @@ class ZZAVATAR_PG_scene(bpy.types.PropertyGroup):
                                    description="Where the joint positions come from")
     source_path: bpy.props.StringProperty(name="File", subtype="FILE_PATH",
                                           description="Take, CSV or BVH file to play")
+    vmc_host: bpy.props.StringProperty(
+        name="Listen On", default="127.0.0.1",
+        description="Address the VMC receiver listens on: 127.0.0.1 takes senders on this machine only; "
+                    "this machine's network address (or 0.0.0.0) lets other machines send to it")
+    vmc_port: bpy.props.IntProperty(name="Port", default=39539, min=1, max=65535,
+                                    description="UDP port the VMC receiver listens on (the protocol's 39539)")
     emulate: bpy.props.BoolProperty(name="Emulate", default=False,
                                     description="Use the built-in Kinect emulator instead of a device")
     speed: bpy.props.FloatProperty(name="Speed", default=1.0, min=0.05, max=10.0,

@@ -31,6 +31,7 @@ class Runtime:
         self.scene_name = scene.name
         self.take_start_frame = None
         self.applied_settings = {}     # armature name -> the settings its pipeline was built with
+        self.applied_blends = None     # the source's blend-shape values last set on shape keys
 
 
 _runtime = None
@@ -45,10 +46,14 @@ def make_source(settings, clock=None):
     """The pose source the scene's settings name."""
     import time
 
-    from ..sources.factory import file_source, kinect_source
+    from ..sources.factory import file_source, kinect_source, vmc_source
     clock = clock or time.monotonic
     if settings.source == "KINECT":
         return kinect_source(emulate=settings.emulate, clock=clock)
+    if settings.source == "VMC":
+        host = settings.vmc_host.strip() or "127.0.0.1"
+        return vmc_source(f"[{host}]:{settings.vmc_port}" if ":" in host else f"{host}:{settings.vmc_port}",
+                          clock=clock)
     if not settings.source_path:
         raise ZZError("choose a file to play in the ZZavatar panel (Source > File)")
     return file_source(settings.source, bpy.path.abspath(settings.source_path), clock=clock,
@@ -108,9 +113,30 @@ def tick(context):
         return 0
     _poll_settings()
     applied = _runtime.session.tick()
+    _apply_blends(_runtime)
     overlay.sync(context.scene, _runtime, redraw=False)
     overlay.update_sensor_image(_runtime)
     return applied
+
+
+def _apply_blends(rt):
+    """A VMC sender's blend shapes onto the avatars' shape keys of the same name (any case)."""
+    blends = getattr(rt.session.source, "blends", None)
+    if not blends or blends is rt.applied_blends:
+        return
+    from ..vmc.bones import BLEND_SHAPES
+    rt.applied_blends = blends
+    for name in rt.drivers:
+        obj = bpy.data.objects.get(name)
+        for child in obj.children if obj is not None else ():
+            keys = child.data.shape_keys if child.type == "MESH" else None
+            if keys is None:
+                continue
+            by_name = {k.name.lower(): k for k in keys.key_blocks}
+            for index, value in blends.items():
+                key = by_name.get(BLEND_SHAPES[index].lower())
+                if key is not None:
+                    key.value = min(max(value, key.slider_min), key.slider_max)
 
 
 def _poll_settings():

@@ -5,6 +5,7 @@ import sys
 import time
 from pathlib import Path
 
+from ..core.errors import ZZError
 from ..session import catalog
 from ..session.live import TICK_RATE
 from . import SAMPLES
@@ -90,7 +91,10 @@ def pipeline(skeleton, args):
 
 
 def _common(p):
-    p.add_argument("source", metavar="SOURCE", help="a take (.zztake), Kinect v2 CSV (.csv) or BVH (.bvh)")
+    p.add_argument("source", metavar="SOURCE", help="a take (.zztake), Kinect v2 CSV (.csv) or BVH (.bvh), "
+                                                    "or vmc://HOST:PORT to listen for a VMC sender (with --seconds)")
+    p.add_argument("--seconds", type=float, default=None, metavar="N",
+                   help="with vmc://HOST:PORT: how long to listen (the live capture's length)")
     p.add_argument("--avatar", default=str(DEFAULT_AVATAR), metavar="OBJ",
                    help="the avatar's .obj (its .bvh/.sk beside it); default: the sample humanoid")
     p.add_argument("--solver", choices=catalog.names(catalog.SOLVERS), default=catalog.DEFAULT_SOLVER,
@@ -180,17 +184,25 @@ def registered(bpy, body):
             unregister()  # Blender 4.2's bpy module crashes at exit with classes still registered
 
 
-def drive(session, source, armature, out, realtime=False, tick_rate=TICK_RATE, frames=None, on_tick=None):
-    """Tick the session until the source finishes (or `frames` ticks); returns wall seconds spent ticking."""
+def drive(session, source, armature, out, realtime=False, tick_rate=TICK_RATE, frames=None, on_tick=None,
+          seconds=None):
+    """Tick the session until the source finishes (or `frames` ticks, or `seconds` of wall time for a
+    live source); returns wall seconds spent ticking."""
     total = len(source.recording) if source.recording is not None else 0
-    progress = Progress("play", out)
+    progress = Progress("listen" if seconds else "play", out)
     tick, work = 0, 0.0
     clock = session.clock
     period = 1.0 / tick_rate
     next_tick = time.monotonic()
+    deadline = None if seconds is None else next_tick + seconds
     while session.running and not source.finished:
         if frames is not None and tick >= frames:
             break
+        if deadline is not None:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                break
+            progress(1.0 - left / seconds)
         if realtime:
             next_tick += period
             delay = next_tick - time.monotonic()
@@ -218,23 +230,68 @@ def play(bpy, args, out, armature, mesh):
     from ..session.live import DrivenAvatar, LiveSession
     from ..sources.factory import source_for_path
     from ..takes.format import TakeWriter
-    clock = time.monotonic if args.realtime else TickClock()
+    live = is_live(args)
+    clock = time.monotonic if args.realtime or live else TickClock()
     source = source_for_path(args.source, clock=clock, threaded=bool(args.realtime))
     session = LiveSession(source, clock=clock)
     driver = AvatarDriver(armature)
     session.add_avatar(DrivenAvatar(armature.name, pipeline(driver.skeleton, args), driver.apply))
     session.start()
     record = None
-    if args.record:
-        record = Path(args.record)
+    if args.record or (live and (getattr(args, "bake", False) or getattr(args, "render", None))):
+        record = Path(args.record) if args.record else live_take_path(args)
         record.parent.mkdir(parents=True, exist_ok=True)
         session.start_recording(TakeWriter(record, source.kind, meta={"name": record.stem,
                                                                       "source": str(args.source)}))
     try:
-        work = drive(session, source, armature, out, args.realtime, args.tick_rate, args.frames)
+        work = drive(session, source, armature, out, args.realtime or live, args.tick_rate, args.frames,
+                     seconds=args.seconds if live else None)
     finally:
         session.stop()
+    if live and session.stats.samples == 0:
+        raise ZZError(f"no VMC frames arrived on {source.address} in {args.seconds:g} s: is the sender "
+                      f"sending there (its address and port), and is it tracking?")
     return session, record, work
+
+
+def capture(args, out):
+    """Record a live VMC source for --seconds into a take (live_take_path); returns its path."""
+    from ..session.live import LiveSession
+    from ..sources.factory import source_for_path
+    from ..takes.format import TakeWriter
+    source = source_for_path(args.source)
+    session = LiveSession(source)
+    record = live_take_path(args)
+    record.parent.mkdir(parents=True, exist_ok=True)
+    session.start()
+    session.start_recording(TakeWriter(record, source.kind, meta={"name": record.stem, "source": args.source}))
+    try:
+        drive(session, source, None, out, True, TICK_RATE, seconds=args.seconds)
+    finally:
+        session.stop()
+    if session.stats.recorded == 0:
+        record.unlink()
+        raise ZZError(f"no VMC frames arrived on {source.address} in {args.seconds:g} s: is the sender "
+                      f"sending there (its address and port), and is it tracking?")
+    print(f"recorded {record} ({session.stats.recorded} samples; vmc: {source.describe()})", file=out)
+    return record
+
+
+def is_live(args):
+    """Whether the source is a VMC sender (vmc://HOST:PORT); it then needs --seconds."""
+    from ..sources.vmc import is_vmc_address
+    if not is_vmc_address(args.source):
+        return False
+    if not args.seconds or args.seconds <= 0:
+        raise ZZError(f"{args.source} is a live VMC source: say how long to listen with --seconds N")
+    return True
+
+
+def live_take_path(args):
+    """Where a live capture is recorded when no --record is given: beside the .blend, else here."""
+    base = Path(args.blend).with_suffix("") if getattr(args, "blend", None) else Path("vmc_capture")
+    path = base.with_name(base.name + time.strftime("_%Y%m%d_%H%M%S") + ".zztake")
+    return path
 
 
 def statistics(session, work):
@@ -244,6 +301,7 @@ def statistics(session, work):
     return (f"session: {s.ticks} ticks, {s.samples} samples, {s.applied} poses applied, "
             f"{s.recorded} recorded, work {rate:.0f} poses/s ({1000 * work / max(s.ticks, 1):.2f} ms/tick), "
             f"latency {s.latency_ms:.2f} ms, dropped {session.source.stats.dropped}"
+            + (f"; vmc: {session.source.describe()}" if session.source.kind == "vmc" else "")
             + "".join(f"; {name}: turned away in {d.away} of {d.seen} samples" for name, d in session.facing()[:1]))
 
 
@@ -332,8 +390,9 @@ def run_bake(args, out=sys.stdout):
         from ..blender.bake import bake_take, export_action_bvh
         from ..blender.driver import armature_skeleton
         armature, mesh, _ = _session(bpy, args)
+        source = capture(args, out) if is_live(args) else args.source
         t0 = time.perf_counter()
-        action = bake_take(armature, args.source, scene=bpy.context.scene,
+        action = bake_take(armature, source, scene=bpy.context.scene,
                            solver=pipeline(armature_skeleton(armature), args), zero_phase=args.zero_phase,
                            interpolation=args.interpolation, name=args.name, user_id=args.user,
                            progress=Progress("bake", out))
@@ -346,7 +405,7 @@ def run_bake(args, out=sys.stdout):
         if args.bvh:
             count = export_action_bvh(armature, action, args.bvh, scene=scene)
             print(f"exported {args.bvh} ({count} frames)", file=out)
-        blend = args.blend or str(Path(args.source).with_suffix(".blend").name)
+        blend = args.blend or str(Path(source).with_suffix(".blend").name)
         Path(blend).parent.mkdir(parents=True, exist_ok=True)
         bpy.ops.wm.save_as_mainfile(filepath=str(Path(blend).resolve()))
         print(f"saved {blend}", file=out)

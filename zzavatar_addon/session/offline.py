@@ -20,6 +20,7 @@ from ..motion.filter_chain import FilterChain
 from ..motion.pipeline import MotionPipeline
 from ..motion.sample import PoseSample
 from ..sources.factory import source_for_path
+from ..sources.vmc import is_vmc_address
 from ..takes import timing
 from . import catalog
 
@@ -32,6 +33,9 @@ FILTERED, SOLVED, DONE = 0.2, 0.7, 0.8
 def motion_of(take):
     """A take-like object (timestamps, positions, states, orientations, user_ids, name) from a Take, Recording or path."""
     if isinstance(take, (str, Path)):
+        if is_vmc_address(take):
+            raise ZZError(f"{take} is a live VMC sender, not a file: record a take from it first "
+                          "(play --record, or bake/play --seconds N)")
         path = Path(take)
         source = source_for_path(path)
         rec = source.load()

@@ -1,4 +1,4 @@
-"""The pose source for a file, a kind chosen in the panel, or the Kinect v1 with its tracker."""
+"""The pose source for a file, a kind chosen in the panel, a VMC sender, or the Kinect v1 with its tracker."""
 
 import time
 from pathlib import Path
@@ -6,6 +6,7 @@ from pathlib import Path
 from ..core.errors import ZZError
 from .bvh import BvhSource
 from .files import KinectCsvSource, TakeSource
+from .vmc import VmcSource, is_vmc_address, parse_address
 
 # kind (as the panel names it) -> (file extension, source class)
 FILE_KINDS = {"TAKE": (".zztake", TakeSource), "CSV": (".csv", KinectCsvSource), "BVH": (".bvh", BvhSource)}
@@ -19,13 +20,21 @@ def file_source(kind, path, **options):
 
 
 def source_for_path(path, **options):
-    """The pose source for a file by its extension: .zztake, .csv (Kinect v2) or .bvh."""
+    """The pose source for a file by its extension (.zztake, .csv, .bvh), or a VMC receiver for vmc://HOST:PORT."""
+    if is_vmc_address(path):
+        return vmc_source(path, clock=options.get("clock", time.monotonic))
     path = Path(path)
     suffix = path.suffix.lower()
     for kind, (extension, _) in FILE_KINDS.items():
         if suffix == extension:
             return file_source(kind, path, **options)
-    raise ZZError("the source must be a .zztake take, a Kinect v2 .csv or a .bvh file", path)
+    raise ZZError("the source must be a .zztake take, a Kinect v2 .csv or a .bvh file, or vmc://HOST:PORT", path)
+
+
+def vmc_source(address, clock=time.monotonic, **options):
+    """A VMC receiver listening on 'vmc://HOST:PORT' (or 'HOST:PORT'; 127.0.0.1:39539 by default)."""
+    host, port = parse_address(address)
+    return VmcSource(host, port, clock=clock, **options)
 
 
 def kinect_source(emulate=False, clock=time.monotonic):
