@@ -3,7 +3,7 @@
 import argparse
 import sys
 
-from .cli import convert, demo, overlay, play, prepare, retarget
+from .cli import convert, demo, overlay, play, prepare, retarget, vmc
 from .core.errors import ZZError, report_error
 from .kinect import cli as kinect_cli
 
@@ -20,6 +20,7 @@ def build_parser():
     overlay.add_parser(sub)
     retarget.add_parser(sub)
     kinect_cli.add_parser(sub)
+    vmc.add_parser(sub)
     return parser
 
 

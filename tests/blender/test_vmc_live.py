@@ -116,3 +116,26 @@ def test_play_and_bake_listen_on_a_vmc_address(tmp_path):
     assert main(["play", f"vmc://127.0.0.1:{port}"]) == 2               # --seconds missing: one line, status 2
     assert main(["play", f"vmc://127.0.0.1:{port}", "--seconds", "0.3"]) == 2   # nobody sends
     del out
+
+
+def test_the_session_sends_the_performance_as_vmc():
+    """A take drives the avatar and, with Send VMC on, a VMC receiver (ours) follows it."""
+    from zzavatar_addon.sources.files import TakeSource
+    from zzavatar_addon.sources.vmc import VmcSource
+    import_avatar(bpy.context, SAMPLES / "humanoid" / "humanoid.obj")
+    settings = bpy.context.scene.zzavatar
+    with VmcSource(port=0, queue_size=256) as receiver:
+        settings.vmc_send, settings.vmc_send_to = True, f"127.0.0.1:{receiver.port}"
+        rt = runtime.start(bpy.context, source=TakeSource(SAMPLES / "takes" / "sample_take.zztake"))
+        try:
+            _ticks(1.0)
+            sender = rt.session.senders[0]
+        finally:
+            runtime.stop()
+        got = []
+        end = time.monotonic() + 2.0
+        while len(got) < sender.sender.frames and time.monotonic() < end:
+            got += receiver.refresh()
+            time.sleep(0.01)
+    assert sender.sender.frames >= 20 and len(got) == sender.sender.frames
+    assert sender.sender._sock is None and not rt.session.senders

@@ -38,6 +38,11 @@ class ZZAVATAR_PT_main(_Panel, bpy.types.Panel):
             row = col.row(align=True)
             row.prop(settings, "speed")
             row.prop(settings, "loop", toggle=True)
+        row = col.row(align=True)
+        row.prop(settings, "vmc_send")
+        sub = row.row(align=True)
+        sub.enabled = settings.vmc_send
+        sub.prop(settings, "vmc_send_to", text="")
         row = layout.row(align=True)
         row.scale_y = 1.4
         if rt is None:
@@ -67,6 +72,9 @@ class ZZAVATAR_PT_main(_Panel, bpy.types.Panel):
             box.label(text=f"samples {s.samples}, dropped {source.stats.dropped}, work {s.work_ms:.2f} ms")
             if rt.session.recorder is not None:
                 box.label(text=f"recording: {s.recorded} samples", icon="REC")
+            for sender in rt.session.senders:
+                box.label(text=f"sending VMC to {sender.address}: {sender.sender.frames} frames"
+                          + (f", error: {sender.error}" if sender.error else ""), icon="EXPORT")
 
 
 class ZZAVATAR_PT_avatars(_Panel, bpy.types.Panel):

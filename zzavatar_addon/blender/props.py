@@ -93,6 +93,12 @@ class ZZAVATAR_PG_scene(bpy.types.PropertyGroup):
                     "this machine's network address (or 0.0.0.0) lets other machines send to it")
     vmc_port: bpy.props.IntProperty(name="Port", default=39539, min=1, max=65535,
                                     description="UDP port the VMC receiver listens on (the protocol's 39539)")
+    vmc_send: bpy.props.BoolProperty(
+        name="Send VMC", default=False,
+        description="Also send the performance as VMC bones to a VMC application (VSeeFace, Warudo, VMC ...)")
+    vmc_send_to: bpy.props.StringProperty(
+        name="To", default="127.0.0.1:39539",
+        description="HOST:PORT of the VMC receiver the performance is sent to (its port is 39539 by default)")
     emulate: bpy.props.BoolProperty(name="Emulate", default=False,
                                     description="Use the built-in Kinect emulator instead of a device")
     speed: bpy.props.FloatProperty(name="Speed", default=1.0, min=0.05, max=10.0,

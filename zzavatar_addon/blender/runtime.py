@@ -89,6 +89,14 @@ def start(context, source=None):
         session.add_avatar(avatar)
         drivers[obj.name] = driver
     session.start()
+    if scene.zzavatar.vmc_send:
+        from ..sources.vmc import parse_address
+        from ..vmc.sender import SenderThread, VmcSender
+        try:
+            session.send_to(SenderThread(VmcSender(*parse_address(scene.zzavatar.vmc_send_to))))
+        except ZZError:
+            session.stop()
+            raise
     _runtime = Runtime(session, drivers, scene)
     for obj in armatures:
         _runtime.applied_settings[obj.name] = (pipeline_settings(obj.zzavatar), obj.zzavatar.follow_position)

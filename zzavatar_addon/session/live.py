@@ -69,6 +69,7 @@ class LiveSession:
         self.clock = clock
         self.avatars = []
         self.recorder = None
+        self.senders = []       # where the performance also goes (vmc.sender.SenderThread)
         self.running = False
         self.stats = SessionStats()
 
@@ -87,6 +88,14 @@ class LiveSession:
         self.running = False
         self.source.stop()
         self.stop_recording()
+        for sender in self.senders:
+            sender.close()
+        self.senders = []
+
+    def send_to(self, sender):
+        """Also hand each tick's newest sample of the first user to `sender` (put(sample, tracking), close())."""
+        self.senders.append(sender)
+        return sender
 
     def start_recording(self, writer):
         """Append every raw sample from now on to `writer` (a TakeWriter)."""
@@ -114,6 +123,13 @@ class LiveSession:
                 for s in samples:
                     self.recorder.append(s)
                 stats.recorded += len(samples)
+            if self.senders:
+                users = self.source.users()
+                mine = [s for s in samples if s.user_id == users[0]] if users else []
+                if mine:
+                    tracking = self.source.is_tracking(users[0])
+                    for sender in self.senders:
+                        sender.put(mine[-1], tracking)
             for uid, group in self._groups().items():
                 mine = [s for s in samples if s.user_id == uid]
                 if mine:
