@@ -63,3 +63,18 @@ def test_each_new_depth_frame_goes_to_the_tracker_at_most_once_at_320x240():
     assert len(set(tracker.seen)) == len(tracker.seen)            # no frame tracked twice
     assert len(got) <= source.frames_tracked <= source.frames_seen
     assert source.users() == [1]
+
+
+def test_colour_is_decoded_only_while_somebody_looks_at_it():
+    source = KinectPoseSource(emulate=True)
+    source.start()
+    try:
+        assert _until(source, lambda: source.kinect.video_undecoded >= 3)     # nobody asked yet
+        assert source.frame is None or source.frame.rgb is None
+        assert _until(source, lambda: source.sensor_image("color") is not None)
+        serial, rgba = source.sensor_image("color")
+        assert rgba.shape == (240, 320, 4) and rgba[..., :3].std() > 0 and serial[0] == "color"
+        skipped = source.kinect.video_undecoded
+        assert _until(source, lambda: source.kinect.video_undecoded > skipped + 2, timeout=10)  # looked away
+    finally:
+        source.stop()

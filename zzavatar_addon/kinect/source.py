@@ -44,6 +44,10 @@ class KinectSource:
         self.reconnect_interval = reconnect_interval
         self.accel_interval = accel_interval
         self.convert = convert
+        # colour frames are decoded (Bayer to RGB: half the driver thread's time) only while
+        # somebody looks at them; the others are counted and dropped
+        self.decode_video = True
+        self.video_undecoded = 0
         self.latest = KinectFrame()
         self.mm_table = None
         self.registration = None
@@ -173,6 +177,9 @@ class KinectSource:
         self._put(("depth", data, ts, time.monotonic()))
 
     def _on_video(self, raw, ts):
+        if not self.decode_video and not self.want["ir"]:
+            self.video_undecoded += 1
+            return
         if self.want["ir"]:
             data = unpack_10bit(raw) if self.convert else bytes(raw)
             self._put(("ir", data, ts, time.monotonic()))

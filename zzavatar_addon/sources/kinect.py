@@ -20,6 +20,7 @@ from .base import PoseSource
 
 BACKGROUND_STEP = 2          # the viewport background at 320x240: a quarter of the pixels to copy
 NEAR_GREY, FAR_GREY = 500.0, 4500.0   # mm shown white and black in the depth background
+COLOR_IDLE = 1.0             # s without a look at the colour image before it is no longer decoded
 
 
 class KinectPoseSource(PoseSource):
@@ -51,6 +52,8 @@ class KinectPoseSource(PoseSource):
         self.frames_seen = 0
         self._depth_seen = None
         self._rgba = {}
+        self._color_asked = None
+        kinect.decode_video = False
 
     @property
     def status(self):
@@ -89,6 +92,9 @@ class KinectPoseSource(PoseSource):
         self.running = False
 
     def _pull(self):
+        asked = self._color_asked
+        if self.kinect.decode_video and (asked is None or self.clock() - asked > COLOR_IDLE):
+            self.kinect.decode_video = False
         frame = self.kinect.refresh()
         if frame is not None:
             self.frame = frame
@@ -111,10 +117,18 @@ class KinectPoseSource(PoseSource):
         return self.worker is not None and super().is_tracking(user_id)
 
     def color_image(self):
-        """The newest colour frame, (480, 640, 3) uint8, or None."""
+        """The newest colour frame, (480, 640, 3) uint8, or None (colour is decoded from the
+        first call on, while calls keep coming)."""
+        self._want_color()
         return None if self.frame is None else self.frame.rgb
 
+    def _want_color(self):
+        self._color_asked = self.clock()
+        self.kinect.decode_video = True
+
     def sensor_image(self, kind, since=None):
+        if kind != "depth":
+            self._want_color()
         f = self.frame
         if f is None:
             return None
