@@ -31,7 +31,7 @@ def _srgb(colour):
 def test_draws_the_debug_skeleton_and_the_depth_background(tmp_path):
     done = _run(tmp_path)
     assert done.returncode == 0, done.stdout + done.stderr
-    assert "debug skeleton (24 bones" in done.stdout and "depth image (320x240" in done.stdout
+    assert "debug skeleton (24 bones" in done.stdout and "depth image (320x240, streaming" in done.stdout
     assert sorted(p.name for p in tmp_path.iterdir()) == [PICTURE]   # the renders it drew over are gone
     image = bpy.data.images.load(str(tmp_path / PICTURE))
     assert tuple(image.size) == (2 * PANEL[0], PANEL[1])

@@ -205,3 +205,37 @@ def test_no_draw_handler_is_left_after_stop_or_unregister(known_pose, addon):
         assert runtime.current() is None and overlay.active_handles() == []
     finally:
         addon.register()
+
+
+@needs_gpu
+def test_the_viewport_callbacks_draw_what_the_offscreen_render_draws(known_pose):
+    """The draw handlers call the same functions, with the 3D view region's matrix."""
+    import gpu
+    rt, armature, camera, positions, states = known_pose
+    scene = bpy.context.scene
+    scene.zzavatar.debug_view = True
+    scene.zzavatar.background = "IMAGE"
+    backdrop = bpy.data.images.new("backdrop", 4, 3)
+    backdrop.pixels.foreach_set(np.random.default_rng(1).random(4 * 3 * 4).astype(np.float32))
+    scene.zzavatar.background_image = backdrop
+    overlay.sync(scene, rt)
+    area = next(a for a in bpy.context.screen.areas if a.type == "VIEW_3D")
+    region = next(r for r in area.regions if r.type == "WINDOW")
+    region_3d = area.spaces.active.region_3d
+    region_3d.view_distance = 6.0       # the default view frames the avatar
+    offscreen = gpu.types.GPUOffScreen(W, H, format="RGBA16F")
+    try:
+        with offscreen.bind(), bpy.context.temp_override(area=area, region=region):
+            framebuffer = gpu.state.active_framebuffer_get()
+            framebuffer.clear(color=(0.0, 0.0, 0.0, 0.0))
+            overlay._viewport_background()
+            overlay._viewport_skeleton()
+            matrix = bpy.context.region_data.perspective_matrix.copy()
+            got = np.array(framebuffer.read_color(0, 0, W, H, 4, 0, "FLOAT").to_list(), np.float32).reshape(H, W, 4)
+    finally:
+        offscreen.free()
+    want = overlay.render_offscreen(W, H, images=[backdrop], view_projection=matrix,
+                                    geometry=overlay.skeleton_geometry(rt))
+    green = (np.abs(want[..., :3] - overlay.COLOURS[TRACKED][:3]).max(axis=2) < 0.02).sum()
+    assert green > 200, green      # the skeleton is in view
+    assert np.array_equal(got, want)

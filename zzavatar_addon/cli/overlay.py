@@ -102,15 +102,15 @@ def _debug_view(bpy, take, armature, mesh, output, at):
 def _depth_background(bpy, mesh, output):
     """The F key's depth picture: the emulated Kinect's depth image behind the avatar (a
     transparent Workbench render over it, as the viewport draws the scene over the
-    background) and the skeleton its tracker finds, if any."""
+    background), as the panel's Kinect v1 source with Emulate ticked shows it."""
     from ..blender import overlay, runtime
     from ..blender.preview import render_still
     from ..core.errors import ZZError
     context, scene = bpy.context, bpy.context.scene
     settings = scene.zzavatar
-    settings.source, settings.emulate = "KINECT", True   # the panel's Kinect v1 with Emulate ticked
-    settings.background = "DEPTH"
+    settings.source, settings.emulate, settings.background = "KINECT", True, "DEPTH"
     rt = runtime.start(context)
+    source = rt.session.source
     try:
         end = time.monotonic() + SENSOR_WAIT
         while overlay.background_image(scene) is None and time.monotonic() < end:
@@ -118,22 +118,22 @@ def _depth_background(bpy, mesh, output):
             time.sleep(0.01)
         background = overlay.background_image(scene)
         if background is None:
-            raise ZZError(f"the emulated Kinect sent no depth frame in {SENSOR_WAIT:g} s "
-                          f"({rt.session.source.status})")
+            raise ZZError(f"the emulated Kinect sent no depth frame in {SENSOR_WAIT:g} s ({source.status})")
         context.view_layer.update()
         render = render_still(context, output / "overlay_render.png", [], PANEL, transparent=True)
         image = bpy.data.images.load(str(render))
         geometry = overlay.skeleton_geometry(rt)
         pixels = overlay.render_offscreen(*PANEL, images=[background, image], geometry=geometry,
                                           view_projection=overlay.camera_view_projection(scene.camera, *PANEL))
-        status, size = rt.session.source.status, tuple(background.size)
+        status, size = source.status, tuple(background.size)
     finally:
         runtime.stop()
     bpy.data.images.remove(image)
     render.unlink()
     told = (f"the emulated Kinect's depth image ({size[0]}x{size[1]}, {status}) behind the avatar"
             + (f", the skeleton it tracks ({len(geometry[0]) // 2} bones)" if geometry[0] else
-               ", no skeleton: the emulator's scene (a wall and a moving sphere) has no person in it"))
+               ": the emulator's scene (a wall and a moving sphere) has no person, so no skeleton"
+               " and the avatar at rest"))
     return pixels, told
 
 
