@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .body import F, FIT_INDEX, REST
-from .graph import FAR
+from ..core.geodesic import FAR
 
 CORE_DEPTH = 0.08        # m from the silhouette's edge: the torso's core
 LIMB_MIN = 0.2           # m beyond the torso and the limbs found: shorter bumps are not limbs

@@ -3,16 +3,15 @@
 Geodesic distances on it (Dijkstra, pure Python over a few thousand nodes) follow the body's
 surface, so a hand stays far from the torso even when the arm is bent in front of it."""
 
-import heapq
-
 import numpy as np
 
-FAR = 1.0e9
+from ..core.geodesic import Graph
+
 BRIDGE_STRIDE = 8           # main-part nodes sampled when looking for a fragment's nearest
 _OFFSETS = ((0, 1), (1, -1), (1, 0), (1, 1))      # right, and the three below: each link once
 
 
-class SurfaceGraph:
+class SurfaceGraph(Graph):
     """Nodes are the pixels of `mask`; links join 8-neighbours whose points are within max_step."""
 
     def __init__(self, points, mask, max_step, bridge=0.0):
@@ -38,18 +37,6 @@ class SurfaceGraph:
         self._link(a[keep], b[keep], length[keep])
         if bridge > 0:
             self._bridge(bridge)
-
-    def _link(self, a, b, length):
-        self._edges = (a, b, length)
-        src = np.concatenate([a, b])
-        dst = np.concatenate([b, a])
-        wt = np.concatenate([length, length])
-        order = np.argsort(src, kind="stable")
-        self.dst = dst[order]
-        self.weight = wt[order]
-        self.starts = np.searchsorted(src[order], np.arange(self.n + 1))
-        self.degree = np.diff(self.starts)
-        self._lists = None
 
     def _bridge(self, gap):
         """Link every smaller component to the largest by its closest pair of points, when
@@ -94,85 +81,6 @@ class SurfaceGraph:
         if hasattr(self, "inner"):
             out.inner = self.inner[keep]
         return out, index
-
-    def _adjacency(self):
-        if self._lists is None:
-            self._lists = (self.starts.tolist(), self.dst.tolist(), self.weight.tolist())
-        return self._lists
-
-    def dijkstra(self, sources, dist=None, pred=None, limit=FAR, changed=None):
-        """Geodesic distances (n,) and predecessors (n,) from source nodes (distance 0), or
-        lowering given ones (dist, pred) by new sources; nodes beyond `limit` stay FAR.
-        changed: a list that receives every node whose distance was lowered."""
-        starts, dst, weight = self._adjacency()
-        d = [FAR] * self.n if dist is None else dist.tolist()
-        p = [-1] * self.n if pred is None else pred.tolist()
-        heap = []
-        for s in np.atleast_1d(sources).tolist():
-            d[s] = 0.0
-            p[s] = -1
-            heap.append((0.0, s))
-        heapq.heapify(heap)
-        pop, push = heapq.heappop, heapq.heappush
-        note = changed.append if changed is not None else None
-        while heap:
-            du, u = pop(heap)
-            if du > d[u]:
-                continue
-            if note is not None:
-                note(u)
-            for k in range(starts[u], starts[u + 1]):
-                v = dst[k]
-                nd = du + weight[k]
-                if nd < d[v] and nd < limit:
-                    d[v] = nd
-                    p[v] = u
-                    push(heap, (nd, v))
-        return np.array(d), np.array(p, np.int64)
-
-    def path(self, pred, node):
-        """Nodes from `node` back to its source along the predecessors."""
-        out = []
-        while node >= 0 and len(out) <= self.n:
-            out.append(node)
-            node = pred[node]
-        return np.array(out, np.int64)
-
-    def components(self, among=None):
-        """Component label (n,) of every node and the count; with `among` (n,) bool, of the
-        subgraph of those nodes only (-1 for the others)."""
-        lab = np.arange(self.n)
-        src = np.repeat(np.arange(self.n), self.degree)
-        dst = self.dst
-        if among is not None:
-            keep = among[src] & among[dst]
-            src, dst = src[keep], dst[keep]
-        while True:
-            low = np.minimum(lab[src], lab[dst])
-            new = lab.copy()
-            np.minimum.at(new, src, low)
-            new = new[new]
-            if np.array_equal(new, lab):
-                break
-            lab = new
-        if among is None:
-            uniq, inv = np.unique(lab, return_inverse=True)
-            return inv, len(uniq)
-        uniq, inv = np.unique(lab[among], return_inverse=True)
-        out = np.full(self.n, -1)
-        out[among] = inv
-        return out, len(uniq)
-
-
-def roots(pred):
-    """The source node at the end of every node's predecessor chain (itself for sources)."""
-    r = np.where(pred >= 0, pred, np.arange(len(pred)))
-    while True:
-        nxt = r[r]
-        if np.array_equal(nxt, r):
-            return r
-        r = nxt
-
 
 def fill_holes(z, passes=2, min_neighbours=5, max_spread=0.08):
     """Depth (h, w) metres with small holes (0) filled from their neighbours where those agree."""

@@ -6,7 +6,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .floor import fit_floor_ransac, floor_from_gravity
-from .graph import SurfaceGraph, fill_holes, inner, roots
+from ..core.geodesic import roots
+from .graph import SurfaceGraph, fill_holes, inner
 from .detect import CORE_DEPTH, body_axes, find_parts, label_limbs
 
 WORK_WIDTH = 160            # pixels per row the scene is analysed at (160x120)

@@ -1,0 +1,116 @@
+"""A graph of surface points linked with lengths, and geodesic distances over it (Dijkstra in
+pure Python: a few thousand nodes, heapq). The tracker's depth-image graph and the avatar
+preparation's mesh graph are both one."""
+
+import heapq
+
+import numpy as np
+
+FAR = 1.0e9                 # m: the distance of a node no source reaches
+
+
+class Graph:
+    """Nodes at `points` (n, 3); undirected links a-b (each once) of the given lengths."""
+
+    def __init__(self, points, a, b, length):
+        self.points = np.asarray(points, dtype=np.float64)
+        self.n = len(self.points)
+        self._link(np.asarray(a), np.asarray(b), np.asarray(length, dtype=np.float64))
+
+    def _link(self, a, b, length):
+        self._edges = (a, b, length)
+        src = np.concatenate([a, b])
+        dst = np.concatenate([b, a])
+        wt = np.concatenate([length, length])
+        order = np.argsort(src, kind="stable")
+        self.dst = dst[order]
+        self.weight = wt[order]
+        self.starts = np.searchsorted(src[order], np.arange(self.n + 1))
+        self.degree = np.diff(self.starts)
+        self._lists = None
+
+    def _adjacency(self):
+        if self._lists is None:
+            self._lists = (self.starts.tolist(), self.dst.tolist(), self.weight.tolist())
+        return self._lists
+
+    def dijkstra(self, sources, dist=None, pred=None, limit=FAR, changed=None):
+        """Geodesic distances (n,) and predecessors (n,) from source nodes (distance 0), or
+        lowering given ones (dist, pred) by new sources; nodes beyond `limit` stay FAR.
+        changed: a list that receives every node whose distance was lowered."""
+        starts, dst, weight = self._adjacency()
+        d = [FAR] * self.n if dist is None else dist.tolist()
+        p = [-1] * self.n if pred is None else pred.tolist()
+        heap = []
+        for s in np.atleast_1d(sources).tolist():
+            d[s] = 0.0
+            p[s] = -1
+            heap.append((0.0, s))
+        heapq.heapify(heap)
+        pop, push = heapq.heappop, heapq.heappush
+        note = changed.append if changed is not None else None
+        while heap:
+            du, u = pop(heap)
+            if du > d[u]:
+                continue
+            if note is not None:
+                note(u)
+            for k in range(starts[u], starts[u + 1]):
+                v = dst[k]
+                nd = du + weight[k]
+                if nd < d[v] and nd < limit:
+                    d[v] = nd
+                    p[v] = u
+                    push(heap, (nd, v))
+        return np.array(d), np.array(p, np.int64)
+
+    def path(self, pred, node):
+        """Nodes from `node` back to its source along the predecessors."""
+        out = []
+        while node >= 0 and len(out) <= self.n:
+            out.append(node)
+            node = pred[node]
+        return np.array(out, np.int64)
+
+    def components(self, among=None):
+        """Component label (n,) of every node and the count; with `among` (n,) bool, of the
+        subgraph of those nodes only (-1 for the others)."""
+        lab = np.arange(self.n)
+        src = np.repeat(np.arange(self.n), self.degree)
+        dst = self.dst
+        if among is not None:
+            keep = among[src] & among[dst]
+            src, dst = src[keep], dst[keep]
+        while True:
+            low = np.minimum(lab[src], lab[dst])
+            new = lab.copy()
+            np.minimum.at(new, src, low)
+            new = new[new]
+            if np.array_equal(new, lab):
+                break
+            lab = new
+        if among is None:
+            uniq, inv = np.unique(lab, return_inverse=True)
+            return inv, len(uniq)
+        uniq, inv = np.unique(lab[among], return_inverse=True)
+        out = np.full(self.n, -1)
+        out[among] = inv
+        return out, len(uniq)
+
+    def neighbour_max(self, values):
+        """The largest value among each node's neighbours (-inf for a node without any)."""
+        a, b, _ = self._edges
+        out = np.full(self.n, -np.inf)
+        np.maximum.at(out, a, values[b])
+        np.maximum.at(out, b, values[a])
+        return out
+
+
+def roots(pred):
+    """The source node at the end of every node's predecessor chain (itself for sources)."""
+    r = np.where(pred >= 0, pred, np.arange(len(pred)))
+    while True:
+        nxt = r[r]
+        if np.array_equal(nxt, r):
+            return r
+        r = nxt
