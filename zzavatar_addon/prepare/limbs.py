@@ -3,7 +3,7 @@
 import numpy as np
 
 from ..core.errors import ZZError
-from .graph import FAR
+from ..core.geodesic import FAR
 
 MIN_REACH = 0.25        # a limb end lies at least this share of the height from the belly, along the skin
 SEPARATION = 0.2        # two limb ends are at least this share of the height apart along the skin
@@ -38,7 +38,7 @@ class Slices:
 
 def limb_ends(graph, points, height, centre_node):
     """Geodesic extremities seen from the belly: [(node, distance from the belly, its distance field)]."""
-    d0 = graph.dijkstra(centre_node)
+    d0 = graph.distances(centre_node)
     if np.any(d0 >= FAR):
         raise ZZError("the skin is not connected")
     peak = np.flatnonzero((d0 >= graph.neighbour_max(d0)) & (d0 > MIN_REACH * height))
@@ -47,10 +47,10 @@ def limb_ends(graph, points, height, centre_node):
     for v in peak.tolist():
         if any(field[v] < SEPARATION * height for _, _, field in ends):
             continue
-        ball = graph.dijkstra(v, limit=BALL * height)
+        ball = graph.distances(v, limit=BALL * height)
         if np.any(d0[ball < FAR] > d0[v] + 1e-12):
             continue
-        ends.append((v, float(d0[v]), graph.dijkstra(v)))
+        ends.append((v, float(d0[v]), graph.distances(v)))
         if len(ends) >= MAX_ENDS:
             break
     return d0, ends
