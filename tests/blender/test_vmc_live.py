@@ -139,3 +139,15 @@ def test_the_session_sends_the_performance_as_vmc():
             time.sleep(0.01)
     assert sender.sender.frames >= 20 and len(got) == sender.sender.frames
     assert sender.sender._sock is None and not rt.session.senders
+
+
+def test_demo_records_a_vmc_sender_first(tmp_path):
+    stream = BvhStream(shared_file("bvh", "cmu_12_01_walk.bvh"), slice(0, None, 4))
+    port = _free_port()
+    with Background(stream, port, fps=30):
+        status = main(["demo", "-o", str(tmp_path), "--take", f"vmc://127.0.0.1:{port}", "--seconds", "1",
+                       "--preview-frames", "2"])
+    assert status == 0
+    captured = list(tmp_path.glob("vmc_capture_*.zztake"))
+    assert len(captured) == 1 and len(read_take(captured[0])) >= 20
+    assert list(tmp_path.glob("*.blend"))

@@ -11,6 +11,8 @@ SOURCE_ITEMS = (
     ("TAKE", "Take", "A take recorded by ZZavatar (.zztake)"),
     ("CSV", "Kinect v2 CSV", "A Kinect v2 body-tracking CSV: timestamp and 25 x (x, y, z, state)"),
     ("BVH", "BVH motion", "Any BVH motion, played as joint positions"),
+    ("AZURE", "Azure Kinect JSON", "An Azure Kinect / Orbbec Femto body-tracking JSON (offline_processor's); "
+                                   "their CSVs with a header row play as CSV"),
     ("KINECT", "Kinect v1", "A Kinect v1 over USB (depth-based tracking)"),
     ("VMC", "VMC sender", "Any tracker sending the VMC protocol (OSC over UDP): XR Animator, "
                           "Webcam Motion Capture, ThreeDPoseTracker, MocapForAll, SlimeVR, mocopi ..."),

@@ -17,7 +17,10 @@ def add_parser(subparsers):
     p.add_argument("-o", "--output", default="out", metavar="OUTDIR", help="output folder (default: out)")
     p.add_argument("--samples", default=str(SAMPLES), metavar="DIR", help="the sample_assets folder")
     p.add_argument("--take", default=None, metavar="SOURCE",
-                   help="the performance: a .zztake, Kinect v2 .csv or .bvh (default: the sample take)")
+                   help="the performance: a .zztake, Kinect v2 .csv or .bvh (default: the sample take), "
+                        "or vmc://HOST:PORT to record a VMC sender first (with --seconds)")
+    p.add_argument("--seconds", type=float, default=None, metavar="N",
+                   help="with --take vmc://HOST:PORT: how long to record the VMC sender")
     p.add_argument("--preview-frames", type=int, default=PREVIEW_FRAMES, metavar="N",
                    help=f"frames in the preview (default {PREVIEW_FRAMES})")
     p.set_defaults(func=run)
@@ -46,11 +49,14 @@ def _demo(bpy, samples, output, out, args):
     from ..sources.factory import source_for_path
     from ..takes.format import TakeWriter
     from .convert import run as convert
-    from .play import Progress, TickClock, drive, render_preview, statistics
+    from .play import Progress, TickClock, capture, drive, is_live, render_preview, statistics
 
     started = time.perf_counter()
     shown, armatures = [], []
     take_path = Path(args.take) if args.take else samples / "takes" / "sample_take.zztake"
+    if args.take and is_live(argparse.Namespace(source=args.take, seconds=args.seconds)):
+        take_path = capture(argparse.Namespace(source=args.take, seconds=args.seconds,
+                                               blend=str(output / "vmc_capture.blend")), out)
     try:
         for k, name in enumerate(("humanoid", "creature")):
             armature, mesh, warnings = import_avatar(bpy.context, samples / name / f"{name}.obj")

@@ -54,7 +54,7 @@ OPENNI = JointMap("openni", [
 MAPS = {m.kind: m for m in (KINECT_V2, KINECT_V1_SDK, OPENNI)}
 
 # The Azure Kinect Body Tracking SDK's 32 joints in k4abt_joint_id_t order (Orbbec Femto's SDK
-# keeps them). Files of them are recognised and refused until they are read (issue 14).
+# keeps them), read by motion.azure_kinect.
 AZURE_KINECT_JOINTS = (
     "PELVIS", "SPINE_NAVEL", "SPINE_CHEST", "NECK",
     "CLAVICLE_LEFT", "SHOULDER_LEFT", "ELBOW_LEFT", "WRIST_LEFT", "HAND_LEFT", "HANDTIP_LEFT", "THUMB_LEFT",

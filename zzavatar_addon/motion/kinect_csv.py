@@ -102,6 +102,10 @@ def other_layout(line):
         return None
     how = "by its header" if by_header else f"by its {len(fields)} values a line"
     sep = {";": "';'", ",": "','", "\t": "tab"}[sep]
-    return (f"an Azure Kinect body-tracking CSV (32 joints, {sep}-separated, known {how}): "
-            f"not supported yet; a Kinect v2 CSV ({WIDTH} comma-separated values a line: timestamp "
-            f"and 25 x (x, y, z, state)) is")
+    if by_header:
+        return (f"an Azure Kinect body-tracking CSV (32 joints, {sep}-separated, known {how}): play it "
+                f"as a CSV source, which reads it (motion.azure_kinect), not as a Kinect v2 CSV")
+    return (f"an Azure Kinect body-tracking CSV (32 joints, {sep}-separated, known {how}) without a header "
+            f"row: add one naming each joint's columns (timestamp_usec, PELVIS_x, PELVIS_y, PELVIS_z, ...) "
+            f"to read it; a Kinect v2 CSV has {WIDTH} comma-separated values a line (timestamp and "
+            f"25 x (x, y, z, state))")

@@ -5,22 +5,24 @@ from pathlib import Path
 
 from ..core.errors import ZZError
 from .bvh import BvhSource
-from .files import KinectCsvSource, TakeSource
+from .files import AzureSource, KinectCsvSource, TakeSource
 from .vmc import VmcSource, is_vmc_address, parse_address
 
 # kind (as the panel names it) -> (file extension, source class)
-FILE_KINDS = {"TAKE": (".zztake", TakeSource), "CSV": (".csv", KinectCsvSource), "BVH": (".bvh", BvhSource)}
+FILE_KINDS = {"TAKE": (".zztake", TakeSource), "CSV": (".csv", KinectCsvSource), "BVH": (".bvh", BvhSource),
+              "AZURE": (".json", AzureSource)}
 
 
 def file_source(kind, path, **options):
-    """A source playing `path` as a file of `kind` (TAKE, CSV or BVH)."""
+    """A source playing `path` as a file of `kind` (TAKE, CSV, BVH or AZURE)."""
     if kind not in FILE_KINDS:
         raise ZZError(f"the file kind must be one of {', '.join(FILE_KINDS)}, not '{kind}'")
     return FILE_KINDS[kind][1](path, **options)
 
 
 def source_for_path(path, **options):
-    """The pose source for a file by its extension (.zztake, .csv, .bvh), or a VMC receiver for vmc://HOST:PORT."""
+    """The pose source for a file by its extension (.zztake, .csv: Kinect v2 or Azure Kinect with a header,
+    .bvh, .json: Azure Kinect), or a VMC receiver for vmc://HOST:PORT."""
     if is_vmc_address(path):
         return vmc_source(path, clock=options.get("clock", time.monotonic))
     path = Path(path)
@@ -28,7 +30,8 @@ def source_for_path(path, **options):
     for kind, (extension, _) in FILE_KINDS.items():
         if suffix == extension:
             return file_source(kind, path, **options)
-    raise ZZError("the source must be a .zztake take, a Kinect v2 .csv or a .bvh file, or vmc://HOST:PORT", path)
+    raise ZZError("the source must be a .zztake take, a Kinect v2 or Azure Kinect .csv, a .bvh, an Azure Kinect "
+                  ".json file, or vmc://HOST:PORT", path)
 
 
 def vmc_source(address, clock=time.monotonic, **options):

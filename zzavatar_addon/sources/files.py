@@ -1,10 +1,13 @@
-"""Sources playing files: our own takes and Kinect v2 CSV recordings."""
+"""Sources playing files: our own takes, Kinect v2 CSV and Azure Kinect body-tracking recordings."""
 
 import os
 from pathlib import Path
 
+import numpy as np
+
 from ..core.errors import ZZError
 from ..core.skeleton import JOINTS
+from ..motion.azure_kinect import is_azure_header, read_azure_csv, read_azure_json
 from ..motion.kinect_csv import TICKS_PER_SECOND, read_kinect_csv
 from ..takes.format import read_take
 from .base import FileSource, Recording
@@ -51,7 +54,38 @@ class KinectCsvSource(_PathSource):
         self.user_id = user_id
 
     def load(self):
+        if is_azure_header(_first_line(self.path)):
+            self.kind = AzureSource.kind
+            return AzureSource.recording_of(read_azure_csv(self.path))
         rec = read_kinect_csv(self.path)
         times = rec.times + rec.start_ticks / TICKS_PER_SECOND
         users = [self.user_id] * len(rec)
         return Recording(times, rec.positions, rec.states, None, users)
+
+
+def _first_line(path):
+    """The first non-empty line of a text file ('' when unreadable: the reader then says why)."""
+    try:
+        with open(path, encoding="utf-8", errors="replace") as f:
+            for line in f:
+                if line.strip():
+                    return line
+    except OSError:
+        pass
+    return ""
+
+
+class AzureSource(_PathSource):
+    """Plays an Azure Kinect / Orbbec Femto body-tracking file: offline_processor's JSON, or a CSV with a header."""
+
+    kind = "azure_kinect"
+
+    def load(self):
+        rec = read_azure_csv(self.path) if self.path.suffix.lower() == ".csv" else read_azure_json(self.path)
+        return self.recording_of(rec)
+
+    @staticmethod
+    def recording_of(rec):
+        order = np.argsort(rec.timestamps, kind="stable")     # bodies of one frame stay in file order
+        return Recording(rec.timestamps[order], rec.positions[order], rec.states[order],
+                         None if rec.orientations is None else rec.orientations[order], rec.user_ids[order])
