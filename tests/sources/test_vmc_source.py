@@ -198,7 +198,8 @@ def test_unknown_names_and_addresses_are_ignored_and_bad_arguments_dropped():
         client.send_message("/VMC/Ext/Bone/Pos", ["Hips", 0.0, 1.0])                       # too few
         client.send_message("/VMC/Ext/Bone/Pos", ["Hips", 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 9.0])  # more: fine
         client.send_message("/VMC/Ext/T", 1.0)
-        _until(lambda: source.parser.packets == 7)
+        # (packets counts a datagram as its reading starts; the sample is queued after)
+        _until(lambda: source.parser.packets == 7 and source.stats.received == 1)
         got = source.refresh()
         p = source.parser
         assert p.ignored == 2 and p.malformed == {"wrong arguments": 2, "non-finite value": 1}, (p.ignored, p.malformed)

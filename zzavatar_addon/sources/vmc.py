@@ -161,8 +161,9 @@ class VmcSource(PoseSource):
             self.parser.ignored += 1
             return
         self._last_time = t
-        self.stats.received += 1
-        self.stats.dropped += put_newest(self.queue, (sample, frame.blends, frame.arrival))
+        dropped = put_newest(self.queue, (sample, frame.blends, frame.arrival))
+        self.stats.dropped += dropped
+        self.stats.received += 1        # after the put: a sample counted is in the queue
 
     def _pull(self):
         items = drain(self.queue)
