@@ -103,7 +103,7 @@ def run_rate(bpy, frames, rate, seconds):
     ready.set()
     ticks = []
     next_tick = time.monotonic()
-    end = next_tick + seconds + 0.3
+    end = next_tick + seconds + 1.0      # then a second to read what is still queued
     while time.monotonic() < end:
         next_tick += TICK
         delay = next_tick - time.monotonic()
@@ -120,6 +120,7 @@ def run_rate(bpy, frames, rate, seconds):
     ticks_ms = np.array(ticks[5:]) * 1000
     lat = np.array(latencies[5:]) * 1000
     return {"rate": rate, "sent": sent, "read": parser.packets, "malformed": parser.dropped,
+            "counted": source.system_dropped,
             "frames": parser.frames, "delivered": stats.samples, "queue_dropped": source.stats.dropped,
             "applied": stats.applied, "tick_med": float(np.median(ticks_ms)), "tick_p95": float(np.percentile(ticks_ms, 95)),
             "tick_max": float(ticks_ms.max()), "lat_med": float(np.median(lat)) if lat.size else float("nan"),
@@ -137,18 +138,20 @@ def render(rows, parse, per_frame, bvh, version, load):
              f"{per_frame:.1f} a frame: bundles of the bones under 1400 bytes, then OK and T) to 127.0.0.1 at a fixed "
              "rate; the VMC source receives in its thread while a live session ticks at 60 Hz driving the sample "
              "humanoid (bpy). Tick: the UI thread's work per tick (drain, solve, apply), budget 2 ms. Latency: from "
-             "the datagram completing a frame arriving to its pose applied (includes waiting for the next tick, "
+             "the source reading the datagram completing a frame to its pose applied (includes waiting for the next tick, "
              f"8.3 ms on average at 60 Hz); drain to apply: within the tick. Load average at the start: {load}.", "",
-             "| datagrams/s sent | read | system dropped | frames/s | tick median ms | tick p95 ms | tick max ms | "
-             "latency median ms | latency p95 ms | drain to apply ms |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| datagrams/s sent | read | not read | counted dropped by the system | frames/s | tick median ms | "
+             "tick p95 ms | tick max ms | latency median ms | latency p95 ms | drain to apply ms |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lost = r["sent"] - r["read"]
         lines.append(f"| {r['sent'] / r['seconds']:.0f} | {r['read'] / r['seconds']:.0f} | {lost} "
-                     f"({100 * lost / max(r['sent'], 1):.1f}%) | {r['frames'] / r['seconds']:.0f} | "
+                     f"({100 * lost / max(r['sent'], 1):.1f}%) | {r['counted']} | {r['frames'] / r['seconds']:.0f} | "
                      f"{r['tick_med']:.3f} | {r['tick_p95']:.3f} | {r['tick_max']:.2f} | {r['lat_med']:.1f} | "
                      f"{r['lat_p95']:.1f} | {r['drain_to_apply']:.2f} |")
-    lines += ["", f"The parser alone (python-osc and the frame to a template sample, one core): {parse:.0f} datagrams/s.",
+    lines += ["", "The source counts the datagrams the system dropped (Linux's SO_RXQ_OVFL, told with the next "
+              "datagram queued, so the last burst's drops may be missing) and shows them in its status line.",
+              "", f"The parser alone (python-osc and the frame to a template sample, one core): {parse:.0f} datagrams/s.",
               END]
     return "\n".join(lines)
 

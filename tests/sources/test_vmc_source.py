@@ -217,3 +217,35 @@ def socket_is_free(port):
         return False
     finally:
         s.close()
+
+
+def test_a_flood_the_system_drops_is_counted():
+    """Datagrams the system drops while the receiver is busy (its buffer full) are counted too (Linux)."""
+    import threading
+    from zzavatar_addon.sources import vmc
+    if vmc.SO_RXQ_OVFL is None:
+        pytest.skip("this system does not count the datagrams it drops")
+    gate = threading.Event()
+    with VmcSource(port=0) as source:
+        feed = source.parser.feed
+
+        def held(data, arrival):
+            gate.wait(10)
+            return feed(data, arrival)
+        source.parser.feed = held
+        source._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 16)   # a small buffer fills soon
+        client = SimpleUDPClient("127.0.0.1", source.port)
+        count = 2000
+        payload = ["Hips", *([0.0] * 6), 1.0, "x" * 1200]
+        for _ in range(count):
+            client.send_message("/VMC/Ext/Bone/Pos", payload)
+        gate.set()
+        time.sleep(0.5)
+        # the system tells its count with the next datagram it queues after dropping
+        client.send_message("/VMC/Ext/T", 1.0)
+        _until(lambda: source.parser.packets + source.system_dropped >= count + 1, timeout=30)
+        time.sleep(0.05)
+        assert source.system_dropped > 0
+        assert source.parser.packets + source.system_dropped == count + 1
+        source.refresh()
+        assert "dropped by the system" in source.status

@@ -3,6 +3,7 @@
 import errno
 import queue
 import socket
+import sys
 import threading
 import time
 
@@ -15,8 +16,12 @@ from .base import PoseSource
 DEFAULT_HOST = "127.0.0.1"      # this machine only, unless the user enters another address
 DEFAULT_PORT = 39539            # the protocol's Marionette (receiver) port
 RECV_BYTES = 65536              # larger than any UDP datagram: nothing arrives cut
-RECV_BUFFER = 1 << 22           # the socket's receive buffer asked for (the system may cap it)
+# The socket's receive buffer: a burst of some 40 frames; no larger, so that under a flood the
+# system drops (and counts) datagrams rather than queueing seconds of stale motion.
+RECV_BUFFER = 1 << 18
 IDLE = 0.02                     # seconds of silence after which a pending frame is complete
+# Linux counts the datagrams it dropped on a socket whose buffer was full (socket(7) SO_RXQ_OVFL)
+SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40 if sys.platform.startswith("linux") else None)
 
 
 def parse_address(text, default_port=DEFAULT_PORT):
@@ -62,6 +67,7 @@ class VmcSource(PoseSource):
         self.parser = VmcParser()
         self.untracked = 0          # frames received while the sender said it was not tracking
         self.sender = None          # (address, port) of the last datagram's sender
+        self.system_dropped = 0     # datagrams the system dropped, its buffer full (where it says: Linux)
         self.error = None
         self.recording = None       # a live source: nothing to play to the end
         self._sock = None
@@ -106,6 +112,14 @@ class VmcSource(PoseSource):
             raise
         self._sock = sock
         self.port = sock.getsockname()[1]     # the port bound (0 asks for any free one)
+        self._overflow = False
+        if SO_RXQ_OVFL is not None:
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, SO_RXQ_OVFL, 1)
+                self._overflow = True
+            except OSError:
+                pass
+        self.system_dropped = 0
         self.parser = VmcParser()
         self._stop.clear()
         self.running = True
@@ -132,7 +146,13 @@ class VmcSource(PoseSource):
         try:
             while not self._stop.is_set():
                 try:
-                    data, sender = sock.recvfrom(RECV_BYTES)
+                    if self._overflow:
+                        data, ancillary, _, sender = sock.recvmsg(RECV_BYTES, socket.CMSG_SPACE(4))
+                        for level, kind, value in ancillary:
+                            if level == socket.SOL_SOCKET and kind == SO_RXQ_OVFL and len(value) >= 4:
+                                self.system_dropped = int.from_bytes(value[:4], sys.byteorder)
+                    else:
+                        data, sender = sock.recvfrom(RECV_BYTES)
                 except socket.timeout:
                     frame = self.parser.flush()
                     if frame is not None:
@@ -182,8 +202,9 @@ class VmcSource(PoseSource):
         who = f"from {self.sender[0]}:{self.sender[1]}" if self.sender else "no sender yet"
         bad = ", ".join(f"{n} {r}" for r, n in sorted(p.malformed.items())) or "none"
         state = "" if p.performing else ", sender not tracking"
+        flood = f", {self.system_dropped} dropped by the system (too many)" if self.system_dropped else ""
         return (f"listening on {self.address}, {who}: {p.packets} packets, {p.frames} frames, "
-                f"malformed dropped: {bad}{state}")
+                f"malformed dropped: {bad}{flood}{state}")
 
     def is_tracking(self, user_id=None):
         return self.parser.performing and super().is_tracking(user_id)
