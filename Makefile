@@ -11,7 +11,7 @@ VENVS := $(if $(PY311),$(VENV_OLD)) $(if $(PY313),$(VENV_NEW))
 DEMO_PY := $(firstword $(VENVS))
 PYCORE := $(or $(PY311),$(PY313))
 
-.PHONY: demo rigs-demo test extension bench venvs clean check-pythons
+.PHONY: demo rigs-demo prepare-demo test extension bench venvs clean check-pythons
 
 check-pythons:
 	@if [ -z "$(PY311)" ]; then echo "WARNING: Python 3.11 not found (PATH, then pyenv): Blender 4.2 LTS is NOT tested"; fi
@@ -78,3 +78,10 @@ rigs-demo: venvs
 	  $(DEMO_PY)/bin/python -m zzavatar_addon retarget ../shared/data/bvh/cmu_13_26_wave.bvh --rig $$r \
 	    -o out/rigs/$$n --render --render-frame 0.4 2>&1 | grep -E '^(error|/|\.\.)' || true; \
 	done
+
+# Avatars prepared from bare meshes (MakeHuman's base mesh and proxy, and the sample humanoid's skin
+# fitted anew), each with a still of its fitted bones and one driven by the sample take mid-wave, in out/prepare/.
+prepare-demo: venvs
+	$(DEMO_PY)/bin/python -m zzavatar_addon prepare ../shared/data/meshes/makehuman_base.obj \
+	  ../shared/data/meshes/makehuman_proxy741.obj zzavatar_addon/sample_assets/humanoid/humanoid.obj \
+	  -o out/prepare --render 2>&1 | grep -Ev '^(OBJ|Writing|Loaded|Fra:|Saved|Time|    )' || true

@@ -279,8 +279,9 @@ def import_mesh(context, path):
     return mesh
 
 
-def prepare_file(context, path, folder, up="auto", facing="auto", progress=None):
-    """Mesh file in, avatar files out (folder/NAME.obj, .mtl, textures, .bvh, .sk); the report's lines."""
+def prepare_file(context, path, folder, up="auto", facing="auto", progress=None, render_take=None):
+    """Mesh file in, avatar files out (folder/NAME.obj, .mtl, textures, .bvh, .sk, and with a take the
+    previews NAME_fit.png and NAME_wave.png); the report's lines."""
     from ..prepare.fit import fit_mesh
     say = progress or (lambda text: None)
     path = Path(path)
@@ -296,6 +297,9 @@ def prepare_file(context, path, folder, up="auto", facing="auto", progress=None)
         say("writing")
         obj_path = write_avatar(context, mesh, skeleton, folder, path.stem)
         bpy.data.objects.remove(source)
+        if render_take is not None:
+            say("rendering the previews")
+            render_previews(context, armature, mesh, folder, path.stem, render_take)
     lines = list(fit.notes) + [f"skin: {method}"]
     kept = int(fit.skin.keep_verts.sum())
     lines.append(f"kept {kept} of {len(fit.skin.keep_verts)} vertices (the largest connected skin)")
@@ -327,3 +331,54 @@ def set_joints(context, armature, joints):
             eb.tail = (inverse[:3, :3] @ rig.tails[i] + inverse[:3, 3]).tolist()
     finally:
         bpy.ops.object.mode_set(mode="OBJECT")
+
+
+WAVE_SECONDS = 1.8          # the sample take's right hand is up, mid-wave, here
+
+
+def render_previews(context, armature, mesh, folder, name, take):
+    """Two Workbench stills: NAME_fit.png (the skin see-through, the fitted bones inside it) and
+    NAME_wave.png (the avatar driven by the take, mid-wave); returns their paths."""
+    from .bake import bake_take
+    from .preview import frame_camera, render_still, setup_workbench
+    folder = Path(folder)
+    scene = context.scene
+    bones = _bone_tubes(context, armature, mesh.users_collection[0])
+    shading = scene.display.shading
+    try:
+        setup_workbench(scene, (480, 640))
+        frame_camera(context, [mesh])
+        mesh.color = (0.75, 0.75, 0.75, 1.0)
+        bones.color = (1.0, 0.15, 0.05, 1.0)
+        shading.color_type = "OBJECT"
+        shading.show_xray = True
+        shading.xray_alpha = 0.3
+        scene.render.image_settings.file_format = "PNG"
+        fit = folder / f"{name}_fit.png"
+        scene.render.filepath = str(fit.resolve())
+        bpy.ops.render.render(write_still=True)
+    finally:
+        shading.show_xray = False
+        bpy.data.objects.remove(bones)
+    action = bake_take(armature, take, scene=scene, name=f"{name} wave")
+    start = int(action.frame_range[0])
+    scene.frame_set(start + int(round(WAVE_SECONDS * scene.render.fps)))
+    wave = render_still(context, folder / f"{name}_wave.png", [mesh], resolution=(480, 640))
+    return fit, wave
+
+
+def _bone_tubes(context, armature, collection):
+    """A mesh of thin tubes along the armature's rest bones (Workbench renders no armature)."""
+    rig = read_rig(armature)
+    points = np.vstack([rig.heads, rig.tails])
+    n = len(rig.names)
+    data = bpy.data.meshes.new("zzavatar_bones")
+    data.from_pydata(points.tolist(), [(i, i + n) for i in range(n)], [])
+    obj = bpy.data.objects.new("zzavatar_bones", data)
+    collection.objects.link(obj)
+    skin = obj.modifiers.new("Skin", "SKIN")
+    size = float(np.ptp(points[:, 2]))
+    for k, v in enumerate(data.skin_vertices[0].data):
+        v.radius = (0.012 * size, 0.012 * size)
+        v.use_root = k < n          # one root in every bone's piece, else the Skin modifier drops it
+    return obj

@@ -6,6 +6,8 @@ from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
 
+from . import SAMPLES
+
 UP = ("auto", "y", "z")
 FACING = ("auto", "+y", "-y", "+x", "-x")
 
@@ -22,20 +24,29 @@ def add_parser(subparsers):
     p.add_argument("--facing", choices=FACING, default="auto",
                    help="the way the body faces in the file (default: found from the feet)")
     p.add_argument("--jobs", type=int, default=1, metavar="N", help="prepare N meshes at once (processes)")
+    p.add_argument("--render", action="store_true",
+                   help="also render NAME_fit.png (the fitted bones in the skin) and NAME_wave.png (the avatar "
+                        "driven by the sample take, mid-wave)")
     p.set_defaults(func=run)
 
 
-def prepare_one(src, output, up, facing, out=None):
-    """Prepare one mesh in this process's Blender; (src, OBJ written or None, report lines or error)."""
+def prepare_one(src, output, up, facing, out=None, render=False):
+    """Prepare one mesh in this process's Blender (the add-on registered, an empty scene first); (src,
+    the OBJ written or None, the report's lines or the error)."""
     import bpy
 
+    from .play import registered
+    return registered(bpy, lambda: _prepare(bpy, src, output, up, facing, out, render))
+
+
+def _prepare(bpy, src, output, up, facing, out, render):
     from ..blender.prepare import prepare_file
     from ..core.errors import ZZError
     say = (lambda text: print(f"    {Path(src).name}: {text}", file=out, flush=True)) if out else None
-    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
     folder = Path(output) / Path(src).stem
     try:
-        obj_path, _, _, lines = prepare_file(bpy.context, src, folder, up, facing, say)
+        take = SAMPLES / "takes" / "sample_take.zztake" if render else None
+        obj_path, _, _, lines = prepare_file(bpy.context, src, folder, up, facing, say, take)
     except ZZError as exc:
         return str(src), None, str(exc) if exc.path else f"{src}: {exc}"
     except OSError as exc:
@@ -52,11 +63,12 @@ def run(args, out=sys.stdout):
     jobs = max(1, min(args.jobs, total))
     started = time.perf_counter()
     if jobs == 1:
-        results = (prepare_one(f, args.output, args.up, args.facing, out) for f in files)
+        results = (prepare_one(f, args.output, args.up, args.facing, out, args.render) for f in files)
         failed = _report(results, total, out)
     else:
         with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn"), initializer=_fresh_path) as pool:
-            futures = [pool.submit(prepare_one, f, args.output, args.up, args.facing) for f in files]
+            futures = [pool.submit(prepare_one, f, args.output, args.up, args.facing, None, args.render)
+                       for f in files]
             failed = _report((f.result() for f in futures), total, out)
     print(f"{total - failed} of {total} prepared, {failed} failed "
           f"({time.perf_counter() - started:.1f} s)", file=out)

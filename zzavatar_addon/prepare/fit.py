@@ -149,13 +149,16 @@ def _name_ends(found, points, h, hints):
 
 
 def _reach(sl, first, h):
-    """The last slice before the limb joins the trunk (its slice grows by GROWTH within 4 slices)."""
-    k = first
-    while k + 4 < len(sl.radius):
-        if sl.empty[k + 4] or sl.radius[k + 4] > GROWTH * sl.radius[k]:
-            return k + 3
-        k += 1
-    return k
+    """The last slice before the limb joins the trunk: the first slice (and the one 2 on) wider by
+    GROWTH than any slice from `first` to 4 before it (a limb only thickens slowly towards the trunk)."""
+    r = np.where(sl.empty, np.nan, sl.radius)
+    for k in range(first + 4, len(r) - 2):
+        if np.isnan(r[k]):
+            return k - 1
+        base = np.nanmax(r[first:k - 3])
+        if r[k] > GROWTH * base and r[k + 2] > GROWTH * base:
+            return k - 1
+    return len(r) - 1
 
 
 def _at(sl, distance):

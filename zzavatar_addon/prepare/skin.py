@@ -76,7 +76,7 @@ def _graph(v, welded, count, wtris, area, size, max_nodes):
     np.add.at(pos, welded, v)
     pos /= np.maximum(np.bincount(welded, minlength=count), 1)[:, None]
     # A coarse mesh is cut finer (its shape unchanged) so that slices across it hold nodes.
-    while len(wtris) * 4 <= 2 * max_nodes and _median_edge(pos, wtris) > size / FINE:
+    while len(wtris) * 4 <= 2.5 * max_nodes and _median_edge(pos, wtris) > size / FINE:
         pos, wtris = subdivided(pos, wtris)
         count = len(pos)
         area = triangle_areas(pos, wtris)
