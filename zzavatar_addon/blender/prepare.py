@@ -5,6 +5,7 @@ the template's frame, as the avatar importer makes one: Blender's Z-up, metres, 
 .sk's -Z), the feet on the floor, so the written OBJ (Y-up) and .sk/.bvh read back unchanged.
 """
 
+import re
 from pathlib import Path
 
 import bmesh
@@ -220,8 +221,8 @@ def write_avatar(context, mesh, skeleton, folder, name):
         export_triangulated_mesh=False, export_vertex_groups=True,
         export_object_groups=False, export_material_groups=False,
         export_smooth_groups=False, path_mode="COPY", forward_axis="NEGATIVE_Z", up_axis="Y")
-    summary = check_obj(obj_path)
-    stray = sorted(set(summary.groups) - set(JOINTS))
+    groups = {g.decode("utf-8", "replace").strip() for g in re.findall(rb"^g (.*)$", obj_path.read_bytes(), re.M)}
+    stray = sorted(groups - set(JOINTS))
     if stray:
         raise ZZError(f"the OBJ written has groups that are no joints: {', '.join(stray[:5])}", obj_path)
     write_sk(skeleton, folder / f"{name}.sk", name=name)
@@ -286,7 +287,7 @@ def prepare_file(context, path, folder, up="auto", facing="auto", progress=None,
     say = progress or (lambda text: None)
     path = Path(path)
     with nothing_left_on_error():
-        say("importing")
+        say("reading")
         source = import_mesh(context, path)
         if len(source.data.vertices) > 0:
             say(f"{len(source.data.vertices)} vertices")

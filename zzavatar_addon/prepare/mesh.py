@@ -65,20 +65,40 @@ def read_obj(path, max_vertices=MAX_VERTICES):
 def weld(vertices, tolerance):
     """Index of the welded vertex for each vertex (positions within `tolerance` merge), and the count."""
     keys = np.floor(np.asarray(vertices) / tolerance).astype(np.int64)
-    _, inverse = np.unique(keys, axis=0, return_inverse=True)
+    keys -= keys.min(axis=0)
+    span = keys.max(axis=0) + 1
+    if np.prod(span.astype(float)) < 2.0 ** 62:      # one integer per cell: a fast 1-D unique
+        keys = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
+        _, inverse = np.unique(keys, return_inverse=True)
+    else:
+        _, inverse = np.unique(keys, axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
     return inverse, int(inverse.max()) + 1 if len(inverse) else 0
 
 
 def components(n, a, b):
-    """Connected component label (n,) of nodes linked by edges a-b (labels are the smallest node)."""
+    """Connected component label (n,) of nodes linked by edges a-b (labels are the smallest node):
+    each round every node and its label's node take the smallest label next to them, then labels
+    jump to their labels' labels until they settle."""
+    src = np.concatenate([a, b])
+    dst = np.concatenate([b, a])
+    order = np.argsort(src, kind="stable")
+    src, dst = src[order], dst[order]
+    if len(src) == 0:
+        return np.arange(n)
+    starts = np.flatnonzero(np.r_[True, src[1:] != src[:-1]])
+    nodes = src[starts]
     label = np.arange(n)
     while True:
-        low = np.minimum(label[a], label[b])
+        low = np.minimum(np.minimum.reduceat(label[dst], starts), label[nodes])
         new = label.copy()
-        np.minimum.at(new, a, low)
-        np.minimum.at(new, b, low)
-        new = new[new]
+        new[nodes] = low
+        np.minimum.at(new, label[nodes], low)
+        while True:
+            jumped = new[new]
+            if np.array_equal(jumped, new):
+                break
+            new = jumped
         if np.array_equal(new, label):
             return label
         label = new
@@ -93,9 +113,19 @@ def triangle_areas(vertices, triangles):
 def edges_of(triangles):
     """Unique undirected edges (E, 2) of triangles."""
     e = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
-    e = np.sort(e, axis=1)
+    return unique_pairs(e)
+
+
+def unique_pairs(e):
+    """The distinct undirected pairs (P, 2) among e (E, 2), smaller index first, none of a node with itself."""
+    e = np.sort(np.asarray(e, np.int64), axis=1)
     e = e[e[:, 0] != e[:, 1]]
-    return np.unique(e, axis=0)
+    if len(e) == 0:
+        return e
+    n = int(e.max()) + 1
+    keys = np.sort(e[:, 0] * n + e[:, 1])          # (sorting beats numpy 2's hashed unique here)
+    keys = keys[np.r_[True, keys[1:] != keys[:-1]]]
+    return np.stack([keys // n, keys % n], axis=1)
 
 
 def subdivided(points, triangles):

@@ -6,7 +6,7 @@ import numpy as np
 
 from ..core.errors import ZZError
 from .graph import SurfaceGraph
-from .mesh import components, edges_of, subdivided, triangle_areas, weld
+from .mesh import components, edges_of, subdivided, triangle_areas, unique_pairs, weld
 
 MAX_NODES = 40_000          # larger skins are clustered into about this many graph nodes
 FINE = 250                  # graph edges are cut to under a 250th of the mesh's size
@@ -85,9 +85,7 @@ def _graph(v, welded, count, wtris, area, size, max_nodes):
     if len(used) > max_nodes:
         total = float(area.sum())
         cell = np.sqrt(total / max_nodes) * 0.9
-        keys = np.floor(pos[used] / cell).astype(np.int64)
-        _, cluster = np.unique(keys, axis=0, return_inverse=True)
-        node[used] = cluster.reshape(-1)
+        node[used], _ = weld(pos[used], cell)
     else:
         node[used] = np.arange(len(used))
     n = int(node.max()) + 1
@@ -100,9 +98,7 @@ def _graph(v, welded, count, wtris, area, size, max_nodes):
     points = np.zeros((n, 3))
     np.add.at(points, node[used], pos[used] * vert_area[used, None])
     points /= np.maximum(node_area, 1e-300)[:, None]
-    e = node[edges_of(wtris)]
-    e = e[e[:, 0] != e[:, 1]]
-    e = np.unique(np.sort(e, axis=1), axis=0)
+    e = unique_pairs(node[edges_of(wtris)])
     t = node[wtris]
     t = t[(t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 0] != t[:, 2])]
     return SurfaceGraph(points, node_area, e[:, 0], e[:, 1]), t, node
