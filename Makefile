@@ -66,6 +66,7 @@ bench: venvs
 	$(DEMO_PY)/bin/python -m scripts.bench_kinect
 	$(DEMO_PY)/bin/python scripts/bench_tracker.py
 	for v in $(VENVS); do $$v/bin/python scripts/bench_session.py && $$v/bin/python scripts/bench_vmc.py || exit 1; done
+	for v in $(VENVS); do $$v/bin/python scripts/bench_prepare.py || exit 1; done
 
 clean:
 	rm -rf .venv build dist out

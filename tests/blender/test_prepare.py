@@ -217,3 +217,52 @@ def test_nearest_bone_fallback_weights_every_vertex(tmp_path, monkeypatch):
     armature, mesh, warnings = import_avatar(bpy.context, tmp_path / "out" / "body" / "body.obj")
     assert warnings == []
     assert (read_weights(mesh, [b.name for b in armature.data.bones]).sum(1) > 0).all()
+
+
+def test_bone_heat_failure_falls_back_to_nearest_bones(tmp_path):
+    """Every triangle with vertices of its own (as some exporters split meshes) makes Blender's bone
+    heat fail ("failed to find solution for one or more bones"): nearest-bone weights are used, said so."""
+    from zzavatar_addon.prepare.mesh import Mesh, read_obj
+    mesh = read_obj(SAMPLES / "humanoid" / "humanoid.obj")
+    split = Mesh(mesh.vertices[mesh.triangles.ravel()], np.arange(3 * len(mesh.triangles)).reshape(-1, 3))
+    status, text = _prepare(str(write_obj(tmp_path / "split.obj", split)), "-o", str(tmp_path / "out"))
+    assert status == 0, text
+    assert "nearest-bone weights (bone heat weighting failed for every vertex)" in text
+    armature, avatar, warnings = import_avatar(bpy.context, tmp_path / "out" / "split" / "split.obj")
+    assert warnings == []
+    assert (read_weights(avatar, [b.name for b in armature.data.bones]).sum(1) > 0).all()
+
+
+RIG_JOINTS = {   # template joint: the rig's bone that starts there
+    "metarig_male_base_mesh.glb": {"SHOULDER": "upper_arm.{}", "ELBOW": "forearm.{}", "WRIST": "hand.{}",
+                                   "HIP": "thigh.{}", "KNEE": "shin.{}", "ANKLE": "foot.{}"},
+    "makehuman_cmu_rig.dae": {"SHOULDER": "{}Arm", "ELBOW": "{}ForeArm", "WRIST": "{}Hand",
+                              "HIP": "{}UpLeg", "KNEE": "{}Leg", "ANKLE": "{}Foot"},
+}
+SIDE_NAMES = {"metarig_male_base_mesh.glb": {"LEFT": "L", "RIGHT": "R"},
+              "makehuman_cmu_rig.dae": {"LEFT": "Left", "RIGHT": "Right"}}
+
+
+@pytest.mark.parametrize("name", sorted(RIG_JOINTS))
+def test_rigged_characters_made_elsewhere_stripped_and_fitted(name):
+    """Characters rigged by others (Blender's metarig base mesh facing +X, MakeHuman's Collada export):
+    their bare meshes fitted, the limb joints measured against the rigs' own (4.4% of the height at
+    most on the metarig, whose shoulder joints sit high in the shoulder; 3.5% on MakeHuman)."""
+    from zzavatar_addon.blender.prepare import import_mesh, mesh_of
+    from zzavatar_addon.prepare.fit import fit_mesh
+    path = shared_file("rigs", name)
+    if name.endswith(".dae") and bpy.app.version >= (5, 0, 0):
+        pytest.skip("Blender 5 has no Collada importer")
+    if name.endswith(".dae"):
+        bpy.ops.wm.collada_import(filepath=str(path))
+    else:
+        bpy.ops.import_scene.gltf(filepath=str(path))
+    rig = next(o for o in bpy.data.objects if o.type == "ARMATURE")
+    heads = {b.name: np.array(rig.matrix_world @ b.head_local) for b in rig.data.bones}
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    fit = fit_mesh(mesh_of(import_mesh(bpy.context, path)))
+    errors = []
+    for joint, bone in RIG_JOINTS[name].items():
+        for side, mark in SIDE_NAMES[name].items():
+            errors.append(np.linalg.norm(fit.position(f"{joint}_{side}") - heads[bone.format(mark)]) / fit.frame.height)
+    assert max(errors) < 0.05 and np.mean(errors) < 0.03, np.round(errors, 3)

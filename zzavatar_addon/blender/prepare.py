@@ -25,6 +25,7 @@ from ..prepare.weights import nearest_bone_weights
 from .armature import build_armature, read_rig
 from .cleanup import nothing_left_on_error
 
+CHECK_LIMIT = 40_000_000    # bytes: bigger OBJ files go to Blender's importer without our line check (a minute)
 HEAT_LIMIT = 150_000        # vertices: above this, bone heat (minutes and gigabytes) is not tried
 LEVELS = 100                # fallback weights are written in steps of 1/LEVELS
 FRAME_KEY = "zzavatar_prepare"
@@ -230,7 +231,8 @@ def write_avatar(context, mesh, skeleton, folder, name):
     return obj_path
 
 
-IMPORTERS = {".obj": "obj", ".ply": "ply", ".stl": "stl", ".glb": "gltf", ".gltf": "gltf", ".fbx": "fbx"}
+IMPORTERS = {".obj": "obj", ".ply": "ply", ".stl": "stl", ".glb": "gltf", ".gltf": "gltf", ".fbx": "fbx",
+             ".dae": "collada"}
 
 
 def import_mesh(context, path):
@@ -241,8 +243,8 @@ def import_mesh(context, path):
         raise ZZError(f"not a mesh file this reads ({', '.join(sorted(IMPORTERS))})", path)
     if not path.is_file():
         raise ZZError("file not found", path)
-    if kind == "obj":
-        check_obj(path)
+    if kind == "obj" and path.stat().st_size <= CHECK_LIMIT:
+        check_obj(path)         # a bad line named (Blender's importer skips it silently)
     before = set(bpy.data.objects[:])
     if kind == "obj":
         result = bpy.ops.wm.obj_import(filepath=str(path), forward_axis="Y", up_axis="Z",
@@ -253,21 +255,30 @@ def import_mesh(context, path):
         result = bpy.ops.wm.stl_import(filepath=str(path), forward_axis="Y", up_axis="Z")
     elif kind == "gltf":
         result = bpy.ops.import_scene.gltf(filepath=str(path))
+    elif kind == "collada":
+        if bpy.app.version >= (5, 0, 0):
+            raise ZZError(f"this Blender ({bpy.app.version_string}) has no Collada importer (removed in 5.0)", path)
+        result = bpy.ops.wm.collada_import(filepath=str(path))
     else:
         result = bpy.ops.import_scene.fbx(filepath=str(path))
     if "FINISHED" not in result:
         raise ZZError("Blender's importer refused the file", path)
     new = [o for o in bpy.data.objects if o not in before]
-    meshes = [o for o in new if o.type == "MESH"]
-    for o in new:
-        if o.type != "MESH":
-            bpy.data.objects.remove(o)
-    if not meshes:
-        raise ZZError("no mesh in the file", path)
-    for m in meshes:        # a rigged file: the bare mesh only
+    shown = set(context.view_layer.objects[:])
+    # (a glTF importer's bone shapes are meshes outside the view layer or hidden: not the body)
+    meshes = [o for o in new if o.type == "MESH" and o in shown and o.visible_get()]
+    for m in meshes:        # a rigged file: the bare mesh only, where it stands
+        world = m.matrix_world.copy()
         m.parent = None
+        m.matrix_world = world
         for mod in [mod for mod in m.modifiers if mod.type == "ARMATURE"]:
             m.modifiers.remove(mod)
+    for o in new:
+        if o not in meshes:
+            bpy.data.objects.remove(o)
+    context.view_layer.update()         # (iterating the view layer's objects before this crashes 4.2)
+    if not meshes:
+        raise ZZError("no mesh in the file", path)
     if len(meshes) > 1:
         for o in context.view_layer.objects:
             o.select_set(o in meshes)

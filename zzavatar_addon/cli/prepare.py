@@ -16,7 +16,7 @@ def add_parser(subparsers):
     """Add the prepare subcommand."""
     p = subparsers.add_parser("prepare", help="make avatars from bare humanoid meshes: fit the 25 joints, "
                                               "weight the skin, write the report's OBJ + BVH + .sk")
-    p.add_argument("inputs", nargs="+", metavar="MESH", help="mesh files (.obj, .ply, .stl, .glb, .gltf, .fbx)")
+    p.add_argument("inputs", nargs="+", metavar="MESH", help="mesh files (.obj, .ply, .stl, .glb, .gltf, .fbx; .dae on Blender 4.x)")
     p.add_argument("-o", "--output", required=True, metavar="OUTDIR",
                    help="output folder: one folder per mesh, OUTDIR/NAME/NAME.obj and beside it .mtl, "
                         "textures, .bvh, .sk and NAME_prepare.txt (what was found)")

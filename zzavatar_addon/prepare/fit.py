@@ -178,9 +178,11 @@ def _arm(j, side, points, area, field, tip, h, step, notes):
     sl = Slices(points, area, field, step, 0.8 * h)
     last = _reach(sl, int(0.2 * h / step), h)
     length = sl.distance[last]
-    lo, hi = int(0.2 * last), max(int(0.45 * last), int(0.2 * last) + 2)
-    radius = np.where(sl.empty, np.inf, sl.radius)
-    wrist = lo + int(np.argmin(radius[lo:hi]))
+    # the wrist: the narrowest slice past the hand's widest (the palm; the fingers before it are thin)
+    hi = max(int(0.45 * last), 3)
+    radius = np.where(sl.empty, np.nan, sl.radius)
+    palm = int(np.nanargmax(radius[:max(int(0.35 * last), 2)]))
+    wrist = palm + int(np.nanargmin(radius[palm:max(hi, palm + 2)]))
     end = sl.centre[last]
     direction = end - sl.centre[(last + wrist) // 2]
     direction /= np.linalg.norm(direction) + 1e-300
