@@ -95,7 +95,7 @@ def main(argv=None):
     text = [f"<!-- prepare {version}:start -->", f"## Preparing avatars from bare meshes, Blender {version}", "",
             "`scripts/bench_prepare.py`: `prepare` end to end on one file (import, fit the 25 joints, make the",
             "avatar, skin it, write OBJ + MTL + textures + .bvh + .sk), on this shared 2-core machine, one run.",
-            "", "| mesh | total s | import | fit | skin | write | skinning | kept | peak RSS MB |",
+            "", "| mesh | total s | read (import, arrays) | fit + avatar made | skin | write | skinning | kept | peak RSS MB |",
             "|---|---|---|---|---|---|---|---|---|"]
     for label, stages, total, skin, kept, rss in rows:
         text.append(f"| {label} | {total:.1f} | {stages['import']:.1f} | {stages['fit']:.1f} | {stages['skin']:.1f} | "

@@ -266,3 +266,11 @@ def test_rigged_characters_made_elsewhere_stripped_and_fitted(name):
         for side, mark in SIDE_NAMES[name].items():
             errors.append(np.linalg.norm(fit.position(f"{joint}_{side}") - heads[bone.format(mark)]) / fit.frame.height)
     assert max(errors) < 0.05 and np.mean(errors) < 0.03, np.round(errors, 3)
+
+
+def test_too_many_vertices_refused_with_the_limit(tmp_path, monkeypatch):
+    from zzavatar_addon.blender import prepare
+    monkeypatch.setattr(prepare, "MAX_VERTICES", 1000)
+    status, text = _prepare(str(stripped_humanoid(tmp_path / "in")), "-o", str(tmp_path / "out"))
+    assert status == 1
+    assert "1030 vertices: more than the 1000 a mesh to prepare may have" in text

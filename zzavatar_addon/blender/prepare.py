@@ -20,7 +20,7 @@ from ..core.obj_check import check_obj
 from ..core.rig import rig_from_skeleton
 from ..core.sk_format import write_sk
 from ..core.skeleton import JOINTS, TEMPLATE_PARENTS, Skeleton, z_up_to_y_up
-from ..prepare.mesh import Mesh
+from ..prepare.mesh import MAX_VERTICES, Mesh
 from ..prepare.weights import nearest_bone_weights
 from .armature import build_armature, read_rig
 from .cleanup import nothing_left_on_error
@@ -243,8 +243,15 @@ def import_mesh(context, path):
         raise ZZError(f"not a mesh file this reads ({', '.join(sorted(IMPORTERS))})", path)
     if not path.is_file():
         raise ZZError("file not found", path)
-    if kind == "obj" and path.stat().st_size <= CHECK_LIMIT:
-        check_obj(path)         # a bad line named (Blender's importer skips it silently)
+    if kind == "obj":
+        data = path.read_bytes()
+        count = data.count(b"\nv ") + data.startswith(b"v ")
+        if count > MAX_VERTICES:
+            raise ZZError(f"{count} vertices: more than the {MAX_VERTICES} a mesh to prepare may have "
+                          "(decimate it first)", path)
+        del data
+        if path.stat().st_size <= CHECK_LIMIT:
+            check_obj(path)         # a bad line named (Blender's importer skips it silently)
     before = set(bpy.data.objects[:])
     if kind == "obj":
         result = bpy.ops.wm.obj_import(filepath=str(path), forward_axis="Y", up_axis="Z",
@@ -285,6 +292,9 @@ def import_mesh(context, path):
         context.view_layer.objects.active = meshes[0]
         bpy.ops.object.join()
     mesh = meshes[0]
+    if len(mesh.data.vertices) > MAX_VERTICES:
+        raise ZZError(f"{len(mesh.data.vertices)} vertices: more than the {MAX_VERTICES} a mesh to prepare "
+                      "may have (decimate it first)", path)
     mesh.data.transform(mesh.matrix_world)
     mesh.matrix_world.identity()
     mesh.name = path.stem
