@@ -100,7 +100,7 @@ def _bone_angles(got, expected):
 def test_round_trip_of_a_cmu_motion_from_python_osc(name, frames):
     stream = BvhStream(shared_file("bvh", name), frames)
     with VmcSource(port=0, queue_size=len(stream) + 8) as source:
-        send(stream, source.port)
+        send(stream, source.port, source=source)
         got = wait_for(source, len(stream))
     assert len(got) == len(stream)
     positions = np.array([s.positions for s in got])

@@ -135,11 +135,18 @@ def datagrams(messages, limit=1400):
     return bundles + tail
 
 
-def send(stream, port, host="127.0.0.1", pause=0.001, frames=None):
-    """Send frames of a BvhStream with python-osc's UDP client, pausing between frames."""
+def send(stream, port, host="127.0.0.1", pause=0.001, frames=None, source=None, window=16):
+    """Send frames of a BvhStream with python-osc's UDP client, pausing between frames. With the
+    receiving `source`, no more than `window` frames ahead of what it has received: UDP drops
+    what a receiver slowed by a loaded machine has no room for, and accuracy tests want every frame."""
     client = UDPClient(host, port)
+    start = None if source is None else source.stats.received
     try:
-        for f in range(len(stream)) if frames is None else frames:
+        for k, f in enumerate(range(len(stream)) if frames is None else frames):
+            if source is not None:
+                end = time.monotonic() + 5.0
+                while source.stats.received - start < k - window and time.monotonic() < end:
+                    time.sleep(0.001)
             for content in datagrams(stream.messages[f]):
                 client.send(content)
             time.sleep(pause)
