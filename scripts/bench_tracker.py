@@ -27,15 +27,16 @@ import threading
 import time
 from pathlib import Path
 
-# The tracker's own process (tracker/process.py) runs numpy's BLAS on one thread; so does this
-# benchmark unless told otherwise (set before numpy is imported)
-BLAS_THREADS = "default" if "--blas-threads=default" in sys.argv else "1"
-if BLAS_THREADS == "1":
-    for _name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "VECLIB_MAXIMUM_THREADS"):
-        os.environ[_name] = "1"
-
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+from zzavatar_addon.tracker.process import ONE_BLAS_THREAD  # noqa: E402  (loads no numpy)
+
+# The tracker's own process runs numpy's BLAS on one thread; so does this benchmark unless told
+# otherwise (set before numpy is imported)
+BLAS_THREADS = "default" if "--blas-threads=default" in sys.argv else "1"
+if BLAS_THREADS == "1":
+    os.environ.update(ONE_BLAS_THREAD)
+
 from scripts.benchdoc import data_dir, write_section  # noqa: E402
 
 import numpy as np  # noqa: E402
@@ -153,7 +154,7 @@ def ui_thread(data, track_in, seconds=10.0, rate=60.0):
             "p99": float(np.percentile(ms, 99)), "cpu p95": float(np.percentile(cpu, 95)) * 1000,
             "ticks": len(ms), "tracked fps": source.frames_tracked / elapsed,
             "frames seen": source.frames_seen, "dropped": source.worker.dropped,
-            "on the UI thread": sum(t == main for t in tracker.calls), "fell back": source.worker.__dict__.get("in_process"),
+            "on the UI thread": sum(t == main for t in tracker.calls), "fell back": getattr(source.worker, "in_process", ""),
             "in this process": len(tracker.calls), "samples": samples}
 
 

@@ -15,10 +15,11 @@ from zzavatar_addon.motion.metrics import vector_angles  # noqa: E402
 from zzavatar_addon.kinect.emulator import ArrayFrames, EmuClock, EmulatedBackend, EmulatedKinect  # noqa: E402
 from zzavatar_addon.kinect.source import KinectSource  # noqa: E402
 from zzavatar_addon.sources.kinect import KinectPoseSource  # noqa: E402
+from zzavatar_addon.evaluation.noting import NotingTracker  # noqa: E402
 from zzavatar_addon.evaluation.synthetic import render_sequence  # noqa: E402
 
 from ..conftest import SAMPLES, shared_file  # noqa: E402
-from ..tracker.helpers import NotingTracker, back_and_forth, note_frames  # noqa: E402
+from ..tracker.helpers import back_and_forth, note_frames  # noqa: E402
 
 # the emulated sensor at a quarter of real time: the tracker sees every frame even on a loaded
 # machine (how fast it tracks is the benchmark's business; this checks what it finds)

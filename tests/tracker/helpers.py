@@ -1,6 +1,5 @@
 """Small rendered scenes for the tracker tests (the sample humanoid: no shared data needed)."""
 
-
 import numpy as np
 
 from zzavatar_addon.core.skeleton import INDEX, JOINTS
@@ -9,7 +8,6 @@ from zzavatar_addon.evaluation.render import kinect_raw, rasterize, room_depth
 from zzavatar_addon.evaluation.synthetic import SENSOR_HEIGHT, Avatar
 from zzavatar_addon.tracker.camera import default_camera
 from zzavatar_addon.tracker.rotations import rot_axis
-from zzavatar_addon.evaluation.noting import NotingTracker  # noqa: F401  (the tests' import)
 
 _AVATAR = []
 

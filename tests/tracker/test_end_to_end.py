@@ -11,10 +11,11 @@ import pytest
 from zzavatar_addon.core.skeleton import INDEX, template
 from zzavatar_addon.motion.metrics import vector_angles
 from zzavatar_addon.sources.kinect import KinectPoseSource
+from zzavatar_addon.evaluation.noting import NotingTracker
 from zzavatar_addon.evaluation.synthetic import render_sequence
 
 from ..conftest import shared_file
-from .helpers import NotingTracker, back_and_forth, note_frames
+from .helpers import back_and_forth, note_frames
 
 emulator = pytest.importorskip("zzavatar_addon.kinect.emulator")
 from zzavatar_addon.kinect.emulator import ArrayFrames, EmuClock  # noqa: E402

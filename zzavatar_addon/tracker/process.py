@@ -15,8 +15,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 from .worker import TrackerWorker
 
 PACKAGE = __package__.rpartition(".")[0]          # zzavatar_addon, or bl_ext.user_default.zzavatar
@@ -120,6 +118,7 @@ class TrackerProcess(TrackerWorker):
 
 def _exchange(child, depth, timestamp):
     """Send one frame (a header, then the array's bytes), wait for its reply."""
+    import numpy as np      # here: scripts/bench_tracker.py reads ONE_BLAS_THREAD before numpy loads
     depth = np.asarray(depth)
     if depth.dtype.hasobject:
         raw, header = b"", (None, pickle.dumps(depth), float(timestamp))
