@@ -84,5 +84,5 @@ rigs-demo: venvs
 # fitted anew), each with a still of its fitted bones and one driven by the sample take mid-wave, in out/prepare/.
 prepare-demo: venvs
 	$(DEMO_PY)/bin/python -m zzavatar_addon prepare ../shared/data/meshes/makehuman_base.obj \
-	  ../shared/data/meshes/makehuman_proxy741.obj zzavatar_addon/sample_assets/humanoid/humanoid.obj \
+	  ../shared/data/meshes/makehuman_proxy741.obj sample_assets/humanoid/humanoid.obj \
 	  -o out/prepare --render 2>&1 | grep -Ev '^(OBJ|Writing|Loaded|Fra:|Saved|Time|    )' || true

@@ -25,7 +25,7 @@ import bpy  # noqa: E402
 from zzavatar_addon.blender.prepare import prepare_file  # noqa: E402
 from zzavatar_addon.prepare.mesh import read_obj, subdivided  # noqa: E402
 
-SAMPLE = REPO / "zzavatar_addon" / "sample_assets" / "humanoid" / "humanoid.obj"
+SAMPLE = REPO / "sample_assets" / "humanoid" / "humanoid.obj"
 
 
 def big_mesh(base, path, levels=3, split_every=8):

@@ -35,7 +35,7 @@ from zzavatar_addon.session.live import TICK_RATE  # noqa: E402
 
 BLENDER = f"{bpy.app.version[0]}.{bpy.app.version[1]}"
 START, END = f"<!-- session {BLENDER}:start -->", f"<!-- session {BLENDER}:end -->"
-SAMPLES = REPO / "zzavatar_addon" / "sample_assets"
+SAMPLES = REPO / "sample_assets"
 TAKE = SAMPLES / "takes" / "sample_take.zztake"
 TIMER_HZ = TICK_RATE      # the modal operator's timer (session_ops.TICK)
 GOAL_P95_MS = 2.0        # the UI thread's work per tick, 95th percentile (issue 11)

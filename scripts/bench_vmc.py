@@ -82,7 +82,7 @@ def run_rate(bpy, frames, rate, seconds):
     from zzavatar_addon.session.live import DrivenAvatar, LiveSession
     from zzavatar_addon.sources.vmc import VmcSource
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
-    armature, _, _ = import_avatar(bpy.context, REPO / "zzavatar_addon" / "sample_assets" / "humanoid" / "humanoid.obj")
+    armature, _, _ = import_avatar(bpy.context, REPO / "sample_assets" / "humanoid" / "humanoid.obj")
     driver = AvatarDriver(armature)
     source = VmcSource(port=0)
     session = LiveSession(source)

@@ -48,6 +48,7 @@ def stage(build, wheels):
     if build.exists():
         shutil.rmtree(build)
     shutil.copytree(REPO / "zzavatar_addon", build, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    shutil.copytree(REPO / "sample_assets", build / "sample_assets")
     (build / "wheels").mkdir()
     for wheel in wheels:
         shutil.copy2(wheel, build / "wheels" / wheel.name)

@@ -401,8 +401,8 @@ def make_avatar(spec, root):
 
 def main(argv):
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--out", type=Path, default=REPO / "zzavatar_addon" / "sample_assets",
-                        help="output folder (default: zzavatar_addon/sample_assets/)")
+    parser.add_argument("--out", type=Path, default=REPO / "sample_assets",
+                        help="output folder (default: sample_assets/)")
     parser.add_argument("--only", choices=[a["name"] for a in AVATARS], action="append",
                         help="make only this avatar (repeatable)")
     args = parser.parse_args(argv)

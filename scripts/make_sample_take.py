@@ -1,4 +1,4 @@
-"""Make zzavatar_addon/sample_assets/takes/sample_take.zztake: a scripted 8 s performance as Kinect v2 joints.
+"""Make sample_assets/takes/sample_take.zztake: a scripted 8 s performance as Kinect v2 joints.
 
     python scripts/make_sample_take.py [-o PATH] [--seed N]
 
@@ -25,7 +25,7 @@ from zzavatar_addon.takes.format import TakeWriter  # noqa: E402
 
 RATE, DURATION, DISTANCE, SENSOR_HEIGHT = 30.0, 8.0, 2.5, 0.8
 HANDS = ("WRIST", "HAND", "INDEX", "THUMB")
-OUT = REPO / "zzavatar_addon" / "sample_assets" / "takes" / "sample_take.zztake"
+OUT = REPO / "sample_assets" / "takes" / "sample_take.zztake"
 
 
 def rot(axis, angle):

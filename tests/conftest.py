@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-SAMPLES = REPO / "zzavatar_addon" / "sample_assets"
+SAMPLES = REPO / "sample_assets"
 
 
 def shared_data_dir():

@@ -12,7 +12,7 @@ from zzavatar_addon.core.skeleton import z_up_to_y_up
 
 from ..conftest import SAMPLES, shared_data_dir, shared_file
 
-# zzavatar_addon/sample_assets/annex/ holds the annex files as printed in the report, with two corrections:
+# sample_assets/annex/ holds the annex files as printed in the report, with two corrections:
 # - the printed BVH's braces are unbalanced across its page breaks: WAIST belongs inside TORSO
 #   (the issue and the report's text: "TORSO is the BVH root, WAIST a child of it");
 # - the printed HEAD End Site reads "0.154500 0.016200"; the .sk gives 0.1162 (HEAD z 1.8707 minus

@@ -61,7 +61,7 @@ def sample_creature():
     import pytest
 
     from zzavatar_addon.core.sk_format import read_sk
-    path = Path(__file__).resolve().parents[2] / "zzavatar_addon" / "sample_assets" / "creature" / "creature.sk"
+    path = Path(__file__).resolve().parents[2] / "sample_assets" / "creature" / "creature.sk"
     if not path.exists():
         pytest.skip("the repository's sample creature is absent")
     return read_sk(path)

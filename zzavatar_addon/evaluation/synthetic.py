@@ -5,13 +5,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cli import SAMPLES
 from ..core.skeleton import INDEX, JOINTS
 from ..tracker.camera import default_camera
 from .obj_mesh import read_obj
 from .render import kinect_raw, rasterize, room_depth
 from .motion import PARENT, REST, ROOT, blend_rotations, fk, retarget
 
-HUMANOID_OBJ = Path(__file__).resolve().parents[1] / "sample_assets" / "humanoid" / "humanoid.obj"
+HUMANOID_OBJ = SAMPLES / "humanoid" / "humanoid.obj"
 SENSOR_HEIGHT = 1.0
 FPS = 30.0
 
