@@ -8,7 +8,7 @@ delivered, the tick's work (median, p95, max; budget 2 ms), and the latency from
 completing a frame arriving to its pose being applied (includes the wait for the next tick) and
 from the tick's drain to the apply. Also: the parser alone, datagrams per second on one core.
 
-    python scripts/bench_vmc.py [--seconds 3] [--rates 1000,3000,10000,20000] [--no-write]
+    python scripts/bench_vmc.py [--seconds 3] [--rates 300,1000,3000,10000] [--no-write]
 """
 
 import argparse
@@ -75,7 +75,14 @@ def parser_speed(frames, repeat=3):
     return best, len(flat) / max(1, p.frames)
 
 
-def run_rate(bpy, frames, rate, seconds):
+# (label, VmcSource options): the receiver as it was (a thread, every frame handed over), a thread
+# handing over at most 120 frames a second, and the default: a child process doing the same.
+MODES = (("thread, every frame", {"receive_in": "thread", "max_rate": None}),
+         ("thread, 120 frames/s", {"receive_in": "thread"}),
+         ("process, 120 frames/s", {"receive_in": "process"}))
+
+
+def run_rate(bpy, frames, rate, seconds, mode):
     from zzavatar_addon.blender.avatar import import_avatar
     from zzavatar_addon.blender.driver import AvatarDriver
     from zzavatar_addon.motion.pipeline import MotionPipeline
@@ -84,7 +91,8 @@ def run_rate(bpy, frames, rate, seconds):
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
     armature, _, _ = import_avatar(bpy.context, REPO / "sample_assets" / "humanoid" / "humanoid.obj")
     driver = AvatarDriver(armature)
-    source = VmcSource(port=0)
+    label, options = mode
+    source = VmcSource(port=0, **options)
     session = LiveSession(source)
     latencies = []
 
@@ -119,7 +127,7 @@ def run_rate(bpy, frames, rate, seconds):
     session.stop()
     ticks_ms = np.array(ticks[5:]) * 1000
     lat = np.array(latencies[5:]) * 1000
-    return {"rate": rate, "sent": sent, "read": parser.packets, "malformed": parser.dropped,
+    return {"mode": label, "in_process": source.in_process, "rate": rate, "sent": sent, "read": parser.packets, "malformed": parser.dropped,
             "counted": source.system_dropped,
             "frames": parser.frames, "delivered": stats.samples, "queue_dropped": source.stats.dropped,
             "applied": stats.applied, "tick_med": float(np.median(ticks_ms)), "tick_p95": float(np.percentile(ticks_ms, 95)),
@@ -136,17 +144,22 @@ def render(rows, parse, per_frame, bvh, version, load):
     lines = [START, f"## VMC receiver (issue 14), Blender {version}", "",
              f"`python scripts/bench_vmc.py`: a child process sends {bvh} as VMC (our sender's datagrams, "
              f"{per_frame:.1f} a frame: bundles of the bones under 1400 bytes, then OK and T) to 127.0.0.1 at a fixed "
-             "rate; the VMC source receives in its thread while a live session ticks at 60 Hz driving the sample "
-             "humanoid (bpy). Tick: the UI thread's work per tick (drain, solve, apply), budget 2 ms. Latency: from "
+             "rate; the VMC source receives while a live session ticks at 60 Hz driving the sample "
+             "humanoid (bpy), the receiver in each of three ways in turn (same run): reading and parsing in a thread "
+             "of Blender's process handing over every frame (as it was), the same thread handing over at most 120 frames "
+             "a second (newer ones replacing one not yet handed over), and the default, a child process reading and "
+             "parsing, sending at most 120 finished frames a second to a light thread here. "
+             "Tick: the UI thread's work per tick (drain, solve, apply), budget 2 ms. Latency: from "
              "the source reading the datagram completing a frame to its pose applied (includes waiting for the next tick, "
              f"8.3 ms on average at 60 Hz); drain to apply: within the tick. Load average at the start: {load}.", "",
-             "| datagrams/s sent | read | not read | counted dropped by the system | frames/s | tick median ms | "
+             "| receiver | datagrams/s sent | read | not read | counted dropped by the system | frames/s parsed | samples/s to the tick | tick median ms | "
              "tick p95 ms | tick max ms | latency median ms | latency p95 ms | drain to apply ms |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lost = r["sent"] - r["read"]
-        lines.append(f"| {r['sent'] / r['seconds']:.0f} | {r['read'] / r['seconds']:.0f} | {lost} "
+        lines.append(f"| {r['mode']} | {r['sent'] / r['seconds']:.0f} | {r['read'] / r['seconds']:.0f} | {lost} "
                      f"({100 * lost / max(r['sent'], 1):.1f}%) | {r['counted']} | {r['frames'] / r['seconds']:.0f} | "
+                     f"{r['delivered'] / r['seconds']:.0f} | "
                      f"{r['tick_med']:.3f} | {r['tick_p95']:.3f} | {r['tick_max']:.2f} | {r['lat_med']:.1f} | "
                      f"{r['lat_p95']:.1f} | {r['drain_to_apply']:.2f} |")
     lines += ["", "The source counts the datagrams the system dropped (Linux's SO_RXQ_OVFL, told with the next "
@@ -159,7 +172,7 @@ def render(rows, parse, per_frame, bvh, version, load):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3.0)
-    ap.add_argument("--rates", default="1000,3000,10000,20000")
+    ap.add_argument("--rates", default="300,1000,3000,10000")
     ap.add_argument("--data", default=None)
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
@@ -177,7 +190,10 @@ def main(argv=None):
     parse, per_frame = parser_speed(frames)
     zzavatar_addon.register()
     try:
-        rows = [run_rate(bpy, frames, int(r), args.seconds) for r in args.rates.split(",")]
+        rows = [run_rate(bpy, frames, int(r), args.seconds, mode) for r in args.rates.split(",") for mode in MODES]
+        for r in rows:
+            if r["mode"].startswith("process") and r["in_process"]:
+                print(f"warning: {r['in_process']}", file=sys.stderr)
     finally:
         zzavatar_addon.unregister()
     text = render(rows, parse, per_frame, bvh.name, bpy.app.version_string, load)

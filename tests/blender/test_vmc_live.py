@@ -124,7 +124,7 @@ def test_the_session_sends_the_performance_as_vmc():
     from zzavatar_addon.sources.vmc import VmcSource
     import_avatar(bpy.context, SAMPLES / "humanoid" / "humanoid.obj")
     settings = bpy.context.scene.zzavatar
-    with VmcSource(port=0, queue_size=256) as receiver:
+    with VmcSource(port=0, queue_size=256, max_rate=None) as receiver:
         settings.vmc_send, settings.vmc_send_to = True, f"127.0.0.1:{receiver.port}"
         rt = runtime.start(bpy.context, source=TakeSource(SAMPLES / "takes" / "sample_take.zztake"))
         try:

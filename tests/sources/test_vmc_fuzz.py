@@ -94,7 +94,7 @@ def test_fuzz_20000_datagrams_between_the_frames_of_a_real_motion():
     garbage = Garbage(valid + bundles, rng)
     sent = bad = 0
     got = []
-    with VmcSource(port=0, queue_size=4 * frames) as source:
+    with VmcSource(port=0, queue_size=4 * frames, max_rate=None) as source:
         client = UDPClient("127.0.0.1", source.port)
         sock = client._sock
         try:

@@ -73,7 +73,7 @@ def test_packets_follow_the_specification():
 
 def test_our_sender_to_our_receiver_reproduces_the_motion():
     samples = _samples("cmu_12_01_walk.bvh")
-    with VmcSource(port=0, queue_size=len(samples) + 8) as receiver:
+    with VmcSource(port=0, queue_size=len(samples) + 8, max_rate=None) as receiver:
         sender = VmcSender("127.0.0.1", receiver.port)
         try:
             for i, s in enumerate(samples):
@@ -97,7 +97,7 @@ def test_our_sender_to_our_receiver_reproduces_the_motion():
 
 def test_live_session_sends_what_it_receives_in_a_thread():
     samples = _samples("cmu_12_01_walk.bvh", 20)
-    with VmcSource(port=0, queue_size=64) as receiver:
+    with VmcSource(port=0, queue_size=64, max_rate=None) as receiver:
         source = BvhSource(shared_file("bvh", "cmu_12_01_walk.bvh"), speed=None, threaded=False, batch=1)
         session = LiveSession(source)
         sender = session.send_to(SenderThread(VmcSender("127.0.0.1", receiver.port)))

@@ -95,11 +95,12 @@ def _bone_angles(got, expected):
     return np.concatenate(angles)
 
 
-@pytest.mark.parametrize("name, frames", [("cmu_12_01_walk.bvh", slice(None)),
-                                          ("cmu_13_26_wave.bvh", slice(0, None, 6))])
-def test_round_trip_of_a_cmu_motion_from_python_osc(name, frames):
+@pytest.mark.parametrize("name, frames, receive_in", [("cmu_12_01_walk.bvh", slice(None), "process"),
+                                                      ("cmu_13_26_wave.bvh", slice(0, None, 6), "process"),
+                                                      ("cmu_13_26_wave.bvh", slice(0, None, 6), "thread")])
+def test_round_trip_of_a_cmu_motion_from_python_osc(name, frames, receive_in):
     stream = BvhStream(shared_file("bvh", name), frames)
-    with VmcSource(port=0, queue_size=len(stream) + 8) as source:
+    with VmcSource(port=0, queue_size=len(stream) + 8, max_rate=None, receive_in=receive_in) as source:
         send(stream, source.port, source=source)
         got = wait_for(source, len(stream))
     assert len(got) == len(stream)
@@ -123,7 +124,7 @@ def _until(condition, timeout=10.0):
 
 def test_tracking_status_and_silence():
     stream = BvhStream(shared_file("bvh", "cmu_12_01_walk.bvh"), slice(0, 40))
-    with VmcSource(port=0, stale_after=0.15, queue_size=64) as source:
+    with VmcSource(port=0, stale_after=0.15, queue_size=64, max_rate=None) as source:
         client = SimpleUDPClient("127.0.0.1", source.port)
         send(stream, source.port, frames=range(10))
         assert len(wait_for(source, 10)) == 10 and source.is_tracking()
@@ -169,7 +170,7 @@ def test_binds_this_machine_by_default_and_names_a_port_in_use():
 
 def test_bounded_queue_keeps_the_newest():
     stream = BvhStream(shared_file("bvh", "cmu_12_01_walk.bvh"), slice(0, 12))
-    with VmcSource(port=0, queue_size=3) as source:
+    with VmcSource(port=0, queue_size=3, max_rate=None) as source:
         send(stream, source.port)
         _until(lambda: source.stats.received == 12)
         got = source.refresh()
@@ -222,11 +223,11 @@ def socket_is_free(port):
 def test_a_flood_the_system_drops_is_counted():
     """Datagrams the system drops while the receiver is busy (its buffer full) are counted too (Linux)."""
     import threading
-    from zzavatar_addon.sources import vmc
-    if vmc.SO_RXQ_OVFL is None:
+    from zzavatar_addon.vmc import listen
+    if listen.SO_RXQ_OVFL is None:
         pytest.skip("this system does not count the datagrams it drops")
     gate = threading.Event()
-    with VmcSource(port=0) as source:
+    with VmcSource(port=0, receive_in="thread") as source:      # (the test holds the parser in the thread)
         feed = source.parser.feed
 
         def held(data, arrival):
@@ -249,3 +250,91 @@ def test_a_flood_the_system_drops_is_counted():
         assert source.parser.packets + source.system_dropped == count + 1
         source.refresh()
         assert "dropped by the system" in source.status
+
+
+def _gone(pid):
+    """Whether a process has ended (and was reaped)."""
+    import os
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+def test_the_receiver_runs_in_a_child_process_ended_on_stop():
+    stream = BvhStream(shared_file("bvh", "cmu_12_01_walk.bvh"), slice(0, 10))
+    with VmcSource(port=0, max_rate=None, queue_size=16) as source:
+        assert source.in_process == "" and source.pid is not None and not _gone(source.pid)
+        send(stream, source.port)
+        assert len(wait_for(source, 10)) == 10
+        _until(lambda: source.parser.packets == 10 * 4)        # 2 bundles, OK, T a frame (T after the frame)
+        assert source.parser.frames == 10 and source.parser.accepted == 40
+        assert "(" not in source.status       # no fallback told
+        pid = source.pid
+    assert _gone(pid) and socket_is_free(source.port)
+
+
+def test_frames_over_the_rate_are_coalesced_keeping_the_newest():
+    """At most max_rate frames a second are handed over: a burst becomes fewer samples, each
+    frame either handed over or counted coalesced, the last one sent handed over."""
+    stream = BvhStream(shared_file("bvh", "cmu_12_01_walk.bvh"), slice(0, 30))
+    with VmcSource(port=0, max_rate=2, queue_size=64) as source:
+        send(stream, source.port, pause=0.0)
+        _until(lambda: source.parser.frames == 30 and source.stats.received + source.coalesced == 30)
+        got = wait_for(source, 30, timeout=1.0)
+    assert 1 <= len(got) < 30 and source.coalesced == 30 - len(got) and source.stats.dropped == source.coalesced
+    np.testing.assert_allclose(got[-1].positions[INDEX["WAIST"]], stream.expected[-1, INDEX["WAIST"]], atol=1e-5)
+
+
+def test_without_a_python_to_start_it_receives_in_a_thread(monkeypatch):
+    import sys
+    monkeypatch.setattr(sys, "executable", "/nonexistent/python")
+    stream = BvhStream(shared_file("bvh", "cmu_12_01_walk.bvh"), slice(0, 5))
+    with VmcSource(port=0, max_rate=None) as source:
+        assert "could not start" in source.in_process and source.pid is None
+        send(stream, source.port)
+        assert len(wait_for(source, 5)) == 5
+        assert "receiving in a thread" in source.status
+
+
+def test_a_child_that_dies_is_replaced_by_the_thread():
+    import os
+    import signal
+    stream = BvhStream(shared_file("bvh", "cmu_12_01_walk.bvh"), slice(0, 20))
+    with VmcSource(port=0, max_rate=None, queue_size=32) as source:
+        send(stream, source.port, frames=range(10))
+        assert len(wait_for(source, 10)) == 10
+        os.kill(source.pid, signal.SIGKILL)
+        _until(lambda: "ended" in source.in_process)
+        send(stream, source.port, frames=range(10, 20))
+        got = wait_for(source, 10)
+        assert len(got) == 10 and source.parser.frames == 20
+        assert "exit code -9" in source.status
+    np.testing.assert_allclose(got[-1].positions[INDEX["WAIST"]], stream.expected[-1, INDEX["WAIST"]], atol=1e-5)
+
+
+def test_the_child_works_for_the_package_installed_as_an_extension(tmp_path):
+    """Installed, the package is bl_ext.user_default.zzavatar: the child imports it under that name."""
+    import importlib
+    import sys
+    from pathlib import Path
+    import zzavatar_addon
+    root = tmp_path / "bl_ext" / "user_default"
+    root.mkdir(parents=True)
+    (tmp_path / "bl_ext" / "__init__.py").write_text("")
+    (root / "__init__.py").write_text("")
+    (root / "zzavatar").symlink_to(Path(zzavatar_addon.__file__).resolve().parent, target_is_directory=True)
+    sys.path.insert(0, str(tmp_path))
+    try:
+        installed = importlib.import_module("bl_ext.user_default.zzavatar.sources.vmc")
+        stream = BvhStream(shared_file("bvh", "cmu_12_01_walk.bvh"), slice(0, 5))
+        with installed.VmcSource(port=0, max_rate=None) as source:
+            send(stream, source.port)
+            got = wait_for(source, 5)
+            assert source.in_process == "", source.in_process
+        assert len(got) == 5 and type(got[0]).__module__ == "bl_ext.user_default.zzavatar.motion.sample"
+    finally:
+        sys.path.remove(str(tmp_path))
+        for name in [m for m in sys.modules if m == "bl_ext" or m.startswith("bl_ext.")]:
+            del sys.modules[name]

@@ -139,7 +139,7 @@ def test_a_process_that_dies_is_replaced(raw):
 
 
 def test_without_a_python_to_start_it_tracks_in_a_thread(raw, monkeypatch):
-    monkeypatch.setattr(tracker_process.sys, "executable", "/nonexistent/python")
+    monkeypatch.setattr(sys, "executable", "/nonexistent/python")
     worker = TrackerProcess(Tracker(), "disparity")
     worker.start()
     try:
@@ -172,7 +172,7 @@ def test_a_process_works_for_the_package_installed_as_an_extension(tmp_path, raw
     try:
         installed = importlib.import_module("bl_ext.user_default.zzavatar.tracker.process")
         tracker = importlib.import_module("bl_ext.user_default.zzavatar.tracker.tracker").Tracker()
-        assert installed.PACKAGE == "bl_ext.user_default.zzavatar"
+        assert importlib.import_module("bl_ext.user_default.zzavatar.core.child").PACKAGE == "bl_ext.user_default.zzavatar"
         worker = installed.TrackerProcess(tracker, "disparity")
         worker.start()
         try:

@@ -1,47 +1,22 @@
 """The tracker in a process of its own, so its Python work does not hold the interpreter lock
 Blender's UI thread and the USB driver's thread need. Same interface as TrackerWorker.
 
-The child is the same Python (Blender's bundled one inside Blender), started with
-`python -c`, the package imported under its own dotted name (tracker/serve.py); frames go
-over its stdin and skeletons come back over its stdout. One frame is in flight at a time:
+The child (core/child.py) runs tracker/serve.py; frames go over its stdin and skeletons
+come back over its stdout. One frame is in flight at a time:
 newer frames replace the one waiting, as in the thread."""
 
-import json
-import os
 import pickle
-import struct
-import subprocess
-import sys
 import time
-from pathlib import Path
 
+from ..core.child import SIZE, close as _close, end as _end, receive as _read_reply, spawn, write_message
 from .worker import TrackerWorker
 
-PACKAGE = __package__.rpartition(".")[0]          # zzavatar_addon, or bl_ext.user_default.zzavatar
-PACKAGE_DIR = Path(__file__).resolve().parents[1]
-SIZE = struct.Struct("<I")                         # length of the pickled message that follows
 # numpy's BLAS splits even the fit's 250x63 products over threads: on two cores shared with
 # Blender that made the fit 5 times slower (measured, scripts/bench_tracker.py), so one thread
 ONE_BLAS_THREAD = {name: "1" for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS",
                                           "VECLIB_MAXIMUM_THREADS")}
 RESTART_AFTER = 1.0                                # s before a child that died is started again
 SPAWN_ERRORS = (OSError, EOFError, RuntimeError, pickle.UnpicklingError)
-
-_BOOT = (
-    "import importlib, importlib.util, json, sys, types\n"
-    "cfg = json.loads(sys.argv[1])\n"
-    "sys.path[:0] = cfg['path']\n"
-    "parts = cfg['package'].split('.')\n"
-    "for k in range(1, len(parts)):\n"
-    "    name = '.'.join(parts[:k])\n"
-    "    if name not in sys.modules:\n"
-    "        mod = types.ModuleType(name); mod.__path__ = []; sys.modules[name] = mod\n"
-    "spec = importlib.util.spec_from_file_location(cfg['package'], cfg['init'],\n"
-    "                                              submodule_search_locations=[cfg['dir']])\n"
-    "pkg = importlib.util.module_from_spec(spec); sys.modules[cfg['package']] = pkg\n"
-    "spec.loader.exec_module(pkg)\n"
-    "importlib.import_module(cfg['package'] + '.tracker.serve').main()\n"
-)
 
 
 class TrackerProcess(TrackerWorker):
@@ -102,12 +77,7 @@ class TrackerProcess(TrackerWorker):
         return kind, payload, 0.0
 
     def _spawn(self):
-        cfg = {"path": [p for p in sys.path if p], "package": PACKAGE, "dir": str(PACKAGE_DIR),
-               "init": str(PACKAGE_DIR / "__init__.py")}
-        flags = getattr(subprocess, "CREATE_NO_WINDOW", 0)
-        child = subprocess.Popen([sys.executable, "-c", _BOOT, json.dumps(cfg)], stdin=subprocess.PIPE,
-                                 stdout=subprocess.PIPE, creationflags=flags,
-                                 env={**os.environ, **ONE_BLAS_THREAD})
+        child = spawn("tracker.serve", env=ONE_BLAS_THREAD)
         self._child, self.pid = child, child.pid
         write_message(child.stdin, pickle.dumps((self.tracker, self.unit), protocol=pickle.HIGHEST_PROTOCOL))
         kind, payload = _read_reply(child.stdout)
@@ -130,41 +100,3 @@ def _exchange(child, depth, timestamp):
     child.stdin.write(raw)
     child.stdin.flush()
     return _read_reply(child.stdout)
-
-
-def read_message(stream):
-    """One length-prefixed block from a pipe."""
-    (size,) = SIZE.unpack(_read_exactly(stream, SIZE.size))
-    return _read_exactly(stream, size)
-
-
-def write_message(stream, blob):
-    stream.write(SIZE.pack(len(blob)) + blob)
-    stream.flush()
-
-
-def _read_reply(stream):
-    return pickle.loads(read_message(stream))
-
-
-def _read_exactly(stream, size):
-    data = stream.read(size) if size else b""
-    if data is None or len(data) != size:
-        raise EOFError("the tracker process closed its output")
-    return data
-
-
-def _end(child, wait=0.5):
-    """The child's exit code, killing it if it has not ended within `wait` s."""
-    try:
-        return child.wait(wait)
-    except subprocess.TimeoutExpired:
-        child.kill()
-        return child.wait()
-
-
-def _close(stream):
-    try:
-        stream.close()
-    except OSError:
-        pass

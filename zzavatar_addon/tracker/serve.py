@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 
-from .process import read_message, write_message
+from ..core.child import read_message, write_message
 from .worker import track_one
 
 
