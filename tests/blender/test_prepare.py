@@ -35,19 +35,24 @@ def write_obj(path, mesh):
 
 def stripped_humanoid(folder, turn=None, scale=1.0, offset=(0.0, 0.0, 0.0)):
     """The sample humanoid's OBJ with its UVs and texture but no groups, turned, scaled and moved."""
+    return stripped_sample("humanoid", folder, turn, scale, offset)
+
+
+def stripped_sample(name, folder, turn=None, scale=1.0, offset=(0.0, 0.0, 0.0)):
+    """A sample avatar's OBJ with its UVs and texture but no groups, turned, scaled and moved."""
     folder.mkdir(parents=True, exist_ok=True)
     turn = np.eye(3) if turn is None else turn
     out = []
-    for line in (SAMPLES / "humanoid" / "humanoid.obj").read_text().splitlines():
+    for line in (SAMPLES / name / f"{name}.obj").read_text().splitlines():
         if line.startswith("g "):
             continue
         if line.startswith("v "):
             p = np.array([float(v) for v in line.split()[1:4]]) @ (turn * scale).T + offset
             line = "v " + " ".join(f"{c:.6f}" for c in p)
-        out.append(line.replace("mtllib humanoid.mtl", "mtllib body.mtl"))
+        out.append(line.replace(f"mtllib {name}.mtl", "mtllib body.mtl"))
     (folder / "body.obj").write_text("\n".join(out) + "\n")
-    shutil.copy(SAMPLES / "humanoid" / "humanoid.mtl", folder / "body.mtl")
-    shutil.copy(SAMPLES / "humanoid" / "humanoid.png", folder / "humanoid.png")
+    shutil.copy(SAMPLES / name / f"{name}.mtl", folder / "body.mtl")
+    shutil.copy(SAMPLES / name / f"{name}.png", folder / f"{name}.png")
     return folder / "body.obj"
 
 
@@ -119,6 +124,42 @@ def test_stripped_humanoid_prepared_reimported_and_driven(tmp_path):
     moved = np.linalg.norm(posed - rest, axis=1)
     hand = np.flatnonzero(weights[:, bones.index("HAND_RIGHT")] > 0.5)
     assert moved[hand].min() > 0.1, "the waving hand's vertices did not move"
+
+
+def test_stripped_creature_prepared_reimported_and_driven(tmp_path):
+    """The sample creature (level body, tail, raised ankles), turned and in centimetres: up found from
+    its feet, an avatar the importer reads back whole, every vertex moving as its bones do."""
+    src = stripped_sample("creature", tmp_path / "in", rotation((0, 0, 1), 90) @ rotation((0, 1, 0), 25), 100.0)
+    status, text = _prepare(str(src), "-o", str(tmp_path / "out"))
+    assert status == 0, text
+    folder = tmp_path / "out" / "body"
+    assert "balanced on two feet" in (folder / "body_prepare.txt").read_text()
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    armature, mesh, warnings = import_avatar(bpy.context, folder / "body.obj")
+    assert warnings == []
+    bones = [b.name for b in armature.data.bones]
+    assert sorted(bones) == sorted(j for j in JOINTS if j != "ROOT")
+    assert {g.name for g in mesh.vertex_groups} == set(bones)
+    b = armature.data.bones
+    # standing in the template's frame: the head up front, the feet on the floor, left at -x
+    assert 1.5 < b["HEAD"].tail_local.z < 2.0 and b["HEAD"].tail_local.y > b["WAIST"].tail_local.y + 0.8
+    assert b["FOOT_LEFT"].tail_local.z < 0.1 and b["HAND_LEFT"].tail_local.x < -0.1 < 0.1 < b["HAND_RIGHT"].tail_local.x
+    assert b["ANKLE_LEFT"].tail_local.z > 0.12              # raised, above the foot
+    weights = read_weights(mesh, bones)
+    assert (weights.sum(1) > 0).all(), "a vertex has no weight"
+    rest = _evaluated(mesh)
+    bake_take(armature, TAKE, scene=bpy.context.scene, name="wave")
+    bpy.context.scene.frame_set(MID_WAVE)
+    posed = _evaluated(mesh)
+    expect = np.zeros_like(rest)
+    for k, name in enumerate(bones):
+        assert (weights[:, k] > 0).any(), f"bone {name} moves no vertex"
+        m = np.array(armature.pose.bones[name].matrix) @ np.linalg.inv(np.array(armature.data.bones[name].matrix_local))
+        expect += weights[:, k:k + 1] * (rest @ m[:3, :3].T + m[:3, 3])
+    expect /= weights.sum(1, keepdims=True)
+    assert np.abs(posed - expect).max() < 1e-3
+    hand = np.flatnonzero(weights[:, bones.index("HAND_RIGHT")] > 0.5)
+    assert np.linalg.norm(posed - rest, axis=1)[hand].min() > 0.02, "the waving hand's vertices did not move"
 
 
 def test_makehuman_prepared_with_helpers_left_out(tmp_path):

@@ -28,6 +28,9 @@ ACROSS = 0.03           # share of a slice's area across the symmetry plane: the
 LIMB = 0.8              # a limb end reaching this share of the five's median counts as a limb
 HEAD_TOP = 0.85         # the head's end is above this share of the height
 ANKLE = 0.048           # ankle height (share of the body's height)
+NARROWING = 0.9         # a head's slices have narrowed to this share of its widest once past it
+RAISED = 1.5           # an ankle bend above this many ankle heights is a raised ankle
+BEND = 20.0             # degrees: a limb's axis turning by this much at a joint shows the joint
 OPENNI_JOINTS = ("HEAD", "TORSO", "ROOT", "SHOULDER_LEFT", "ELBOW_LEFT", "HAND_LEFT",
                  "SHOULDER_RIGHT", "ELBOW_RIGHT", "HAND_RIGHT", "HIP_LEFT", "KNEE_LEFT",
                  "ANKLE_LEFT", "HIP_RIGHT", "KNEE_RIGHT", "ANKLE_RIGHT")
@@ -84,7 +87,7 @@ def fit_joints(graph, points, height, surface=None, hints=None):
         node, _, field = ends["HAND_" + side]
         _arm(j, side, points, graph.area, field, node, h, step, notes)
         node, _, field = ends["FOOT_" + side]
-        _leg(j, side, points, graph.area, field, node, h, step, notes)
+        _leg(j, side, points, graph.area, field, node, h, step, notes, surface)
     node, _, field = ends["HEAD"]
     _head(j, points, graph.area, field, h, step, surface)
     j.update({k: np.asarray(v, float) for k, v in hints.items()})
@@ -128,21 +131,33 @@ def _name_ends(found, points, h, hints):
         raise ZZError(f"not a humanoid: {len(low)} limbs reach the floor (two feet expected)")
     rest = [e for e in found if e not in feet.values()]
     middle = [e for e in rest if abs(pos[e[0]][0]) < HEAD_SIDE * h]
-    if not middle:
-        raise ZZError("not a humanoid: no head found on the symmetry plane")
-    head = max(middle, key=lambda e: pos[e[0]][1])
-    rest = [e for e in rest if e is not head]
-    named = dict(feet, HEAD=head)
+    named = dict(feet)
     for side, sign in (("LEFT", -1.0), ("RIGHT", 1.0)):
         mine = [e for e in rest if pos[e[0]][0] * sign > 0 and pos[e[0]][1] >= FOOT_REACH * h]
+        off = [e for e in mine if e not in middle]
         if not mine:
             raise ZZError(f"not a humanoid: no {side.lower()} hand found")
-        named["HAND_" + side] = max(mine, key=lambda e: e[1])
+        named["HAND_" + side] = max(off or mine, key=lambda e: e[1])
+    hands = (named["HAND_LEFT"][0], named["HAND_RIGHT"][0])
+    middle = [e for e in middle if e[0] not in hands]
+    if not middle:
+        raise ZZError("not a humanoid: no head found on the symmetry plane")
+    # an end on the symmetry plane is the head (or a chin) or a tail: the head's end lies near the hands
+    # and far from the feet, a tail leaves from the hips; of the head-like ends the highest
+    feet_nodes = (feet["FOOT_LEFT"][0], feet["FOOT_RIGHT"][0])
+    lead = {id(e): float(sum(e[2][f] for f in feet_nodes) - sum(e[2][k] for k in hands)) for e in middle}
+    best = max(lead.values())
+    if best <= 0:
+        raise ZZError("not a humanoid: no head found (the ends on the symmetry plane are nearer the feet "
+                      "than the hands)")
+    head = max((e for e in middle if lead[id(e)] > 0.5 * best), key=lambda e: pos[e[0]][1])
+    named["HEAD"] = head
     typical = np.median([e[1] for e in named.values()])
-    limbs = [e for e in found if e[1] > LIMB * typical]
+    tails = [e for e in middle if e is not head and e[1] > LIMB * typical]
+    limbs = [e for e in found if e[1] > LIMB * typical and e not in tails[:1]]
     if len(limbs) > 5:
         raise ZZError(f"not a humanoid: {len(limbs)} limbs of about the same reach (five expected: "
-                      "a head, two arms, two legs)")
+                      "a head, two arms, two legs, and a tail on the symmetry plane)")
     if pos[head[0]][1] < HEAD_TOP * h:
         raise ZZError("not a humanoid standing upright: the head is not at the top")
     return named
@@ -213,14 +228,45 @@ def _thumb(points, field, wrist_d, wrist, tip, side):
     return points[cap].mean(0) if len(cap) else best
 
 
-def _leg(j, side, points, area, field, tip, h, step, notes):
+def _leg(j, side, points, area, field, tip, h, step, notes, surface=None):
     sl = Slices(points, area, field, step, 0.9 * h, side=-1.0 if side == "LEFT" else 1.0)
     # the leg ends where its slices reach the other leg, across the symmetry plane
     over = np.flatnonzero(sl.across[int(0.3 * h / step):] > ACROSS)
     last = int(0.3 * h / step) + (int(over[0]) - 1 if len(over) else len(sl.across) - 1)
     top = sl.centre[last]
     r = sl.radius[last]
-    hip = top + np.array([0.0, 0.8 * r, 0.0])
+    ankle_d, knee_d = _leg_bends(sl, last, h, step)
+    hip = _hip(sl, knee_d, last, h, surface)
+    j["HIP_" + side] = top + np.array([0.0, 0.8 * r, 0.0]) if hip is None else hip
+    j["ANKLE_" + side] = _at(sl, ankle_d)
+    j["KNEE_" + side] = _at(sl, knee_d)
+    j["FOOT_" + side] = _at(sl, 1.5 * step)
+
+
+def _hip(sl, knee_d, last, h, surface):
+    """The hip on the thigh's axis (its slices' centres from the knee to the crotch) one thigh radius
+    above the crotch, the trunk's lowest point between the legs on the symmetry plane; None when
+    there is no surface or no such point."""
+    first = int(knee_d / sl.step)
+    ok = np.flatnonzero(~sl.empty[first:last + 1]) + first
+    if surface is None or len(ok) < 3:
+        return None
+    c = sl.centre[ok]
+    mean = c.mean(0)
+    axis = np.linalg.svd(c - mean)[2][0]
+    if abs(axis[1]) < 0.3:
+        return None
+    above = np.array([0.0, sl.centre[last, 1] + 0.1 * h, sl.centre[last, 2]])
+    t = surface.hits(above, np.array([0.0, -1.0, 0.0]))
+    t = t[t > 0]
+    if not len(t) or not 0.05 * h < t[0] < 0.25 * h:
+        return None
+    y = above[1] - t[0] + float(np.median(sl.radius[ok]))
+    return mean + axis * (y - mean[1]) / axis[1]
+
+
+def _off_the_foot(sl, last, h, step):
+    """Distance from the foot's end where the leg's axis rises above the ankle height (interpolated)."""
     heights = np.where(sl.empty, -np.inf, sl.centre[:, 1])
     rising = np.flatnonzero(heights[:last] >= ANKLE * h)
     ankle_k = int(rising[0]) if len(rising) else last // 8
@@ -229,10 +275,57 @@ def _leg(j, side, points, area, field, tip, h, step, notes):
         y0, y1 = sl.centre[ankle_k - 1, 1], sl.centre[ankle_k, 1]
         f = np.clip((ANKLE * h - y0) / max(y1 - y0, 1e-12), 0.0, 1.0)
         ankle_d = sl.distance[ankle_k - 1] + f * step
-    j["HIP_" + side] = hip
-    j["ANKLE_" + side] = _at(sl, ankle_d)
-    j["KNEE_" + side] = _at(sl, 0.5 * (ankle_d + sl.distance[last]))
-    j["FOOT_" + side] = _at(sl, 1.5 * step)
+    return ankle_d
+
+
+def _leg_bends(sl, last, h, step):
+    """Distances from the foot's end of the ankle and the knee: the leg's axis (its slices' centres up
+    to the crotch) as three straight runs, foot, shin and thigh; a raised ankle (a creature's, walking
+    on its toes) where the first turns into the second well above the floor, else where the axis rises
+    off the foot; the knee where the shin turns into the thigh when it bends there by BEND degrees or
+    more, else halfway from the ankle to the crotch."""
+    ok = np.flatnonzero(~sl.empty[:last + 1])
+    c = sl.centre[ok]
+    n = len(c)
+    if n < 12:
+        ankle_d = _off_the_foot(sl, last, h, step)
+        return ankle_d, 0.5 * (ankle_d + sl.distance[last])
+    # squared distances from the best line through c[i:k], for all i < k, from running sums
+    s1 = np.vstack([np.zeros(3), np.cumsum(c, 0)])
+    s2 = np.concatenate([np.zeros((1, 3, 3)), np.cumsum(c[:, :, None] * c[:, None, :], 0)])
+
+    def cost(i, k):
+        m = k - i
+        mean = (s1[k] - s1[i]) / m
+        cov = (s2[k] - s2[i]) / m - np.outer(mean, mean)
+        vals, vecs = np.linalg.eigh(cov)
+        return m * float(vals[0] + vals[1]), vecs[:, 2]
+
+    least = 3
+    table = {}
+    for i in range(0, n):
+        for k in range(i + least, n + 1):
+            table[i, k] = cost(i, k)
+    best = None
+    for a in range(least, n - 2 * least + 1):
+        for b in range(a + least, n - least + 1):
+            total = table[0, a][0] + table[a, b][0] + table[b, n][0]
+            if best is None or total < best[0]:
+                best = (total, a, b)
+    _, a, b = best
+
+    def turn(d0, d1):
+        return float(np.degrees(np.arccos(np.clip(abs(d0 @ d1), -1.0, 1.0))))
+
+    foot, shin, thigh = table[0, a][1], table[a, b][1], table[b, n][1]
+    ankle_d = 0.5 * (sl.distance[ok[a - 1]] + sl.distance[ok[a]])
+    if turn(foot, shin) < BEND or c[a, 1] < RAISED * ANKLE * h:
+        ankle_d = _off_the_foot(sl, last, h, step)
+    if turn(shin, thigh) >= BEND:
+        knee_d = 0.5 * (sl.distance[ok[b - 1]] + sl.distance[ok[b]])
+    else:
+        knee_d = 0.5 * (ankle_d + sl.distance[last])
+    return ankle_d, knee_d
 
 
 def _head(j, points, area, field, h, step, surface):
@@ -246,27 +339,52 @@ def _head(j, points, area, field, h, step, surface):
     for k in range(widest, len(radius)):
         if np.isnan(radius[k]):
             continue
+        if radius[k] >= radius[widest] and low > NARROWING * radius[widest]:
+            widest, low, neck = k, np.inf, k      # still widening: a long head (a snout) before the neck
+            continue
         if radius[k] > 1.5 * low:
             break
         if radius[k] < low:
             low, neck = radius[k], k
-    # the slices across a neck slant (the chin is further from the crown than the nape): the neck
-    # and the head joints go halfway through the body's depth at those slices' heights
-    neck_y = sl.centre[neck, 1]
-    head_y = 0.5 * (sl.centre[0, 1] + neck_y)
-    j["NECK"] = np.array([0.0, neck_y, _mid_depth(points, neck_y, h, surface)])
+    # the slices across a neck slant (the chin is further from the crown than the nape): the neck goes
+    # halfway through the body across the neck's axis, the head halfway through at its middle height
+    axis = sl.centre[min(neck + 3, len(radius) - 1)] - sl.centre[max(neck - 3, 0)]
+    j["NECK"] = _mid_across(points, sl.centre[neck], axis, h, surface)
+    head_y = 0.5 * (sl.centre[0, 1] + j["NECK"][1])
     j["HEAD"] = np.array([0.0, head_y, _mid_depth(points, head_y, h, surface)])
 
 
 def _spine(j, points, h, surface):
+    """Waist, root and torso on the symmetry plane along the line from the hips to the neck, each
+    halfway through the body across that line (a level trunk as well as an upright one)."""
     hips = 0.5 * (j["HIP_LEFT"] + j["HIP_RIGHT"])
     shoulders = 0.5 * (j["SHOULDER_LEFT"] + j["SHOULDER_RIGHT"])
-    waist_y = hips[1] - 0.015 * h
-    torso_y = shoulders[1] - 0.01 * h
-    j["WAIST"] = np.array([0.0, waist_y, _mid_depth(points, waist_y, h, surface)])
-    j["TORSO"] = np.array([0.0, torso_y, _mid_depth(points, torso_y, h, surface)])
-    root_y = waist_y + 0.41 * (torso_y - waist_y)
-    j["ROOT"] = np.array([0.0, root_y, _mid_depth(points, root_y, h, surface)])
+    base = np.array([0.0, hips[1], hips[2]])
+    axis = np.array([0.0, j["NECK"][1] - hips[1], j["NECK"][2] - hips[2]])
+    axis /= np.linalg.norm(axis) + 1e-300
+    waist = -0.015 * h
+    torso = (shoulders - base) @ axis - 0.01 * h
+    root = waist + 0.41 * (torso - waist)
+    for name, s in (("WAIST", waist), ("TORSO", torso), ("ROOT", root)):
+        j[name] = _mid_across(points, base + s * axis, axis, h, surface)
+
+
+def _mid_across(points, at, axis, h, surface=None):
+    """On the symmetry plane, halfway through the body along the line through `at` across `axis`
+    (the inside stretch holding `at`, else the longest)."""
+    at = np.array([0.0, at[1], at[2]])
+    axis = np.array([0.0, axis[1], axis[2]])
+    if np.linalg.norm(axis) < 1e-12:
+        axis = np.array([0.0, 1.0, 0.0])
+    axis /= np.linalg.norm(axis)
+    if abs(axis[1]) > np.cos(np.radians(0.5)):
+        return np.array([0.0, at[1], _mid_depth(points, at[1], h, surface)])
+    across = np.array([0.0, -axis[2], axis[1]])
+    if surface is not None:
+        mid = surface.inside_stretch(at, across)
+        if mid is not None:
+            return mid
+    return at
 
 
 def _mid_depth(points, y, h, surface=None):

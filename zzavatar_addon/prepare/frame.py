@@ -16,6 +16,8 @@ UNITS = ((1.0, "metres"), (0.1, "decimetres"), (0.01, "centimetres"), (0.001, "m
 TYPICAL_HEIGHT = 1.7        # metres, to guess the file's unit
 SNAP_DEGREES = 8.0          # principal axes this close to the file's axes are taken as them
 SLAB = 0.04                 # share of the height in the slabs at the head and the soles
+FEET_GAP = 0.03             # the soles leave this share of the height free around the symmetry plane
+AGREES = 12.0               # degrees: a body standing along its long axis is balanced within this
 
 
 class Frame:
@@ -62,6 +64,7 @@ def find_frame(points, area, up="auto", facing="auto"):
     _, vecs = np.linalg.eigh(cov)
     axes = _snapped(vecs.T[::-1])
     found = []
+    standing = None
     if up != "auto":
         up_axis = np.array(AXES[up if up[0] in "+-" else "+" + up], float)
         rest = [a for a in axes if abs(np.dot(a, up_axis)) < 0.9]
@@ -77,10 +80,15 @@ def find_frame(points, area, up="auto", facing="auto"):
         extent = [np.ptp(q @ a) for a in others]
         up_axis = others[int(np.argmax(extent))]
         found.append(f"symmetry plane across {_name(lateral)} (mirror overlap {scores[k]:.2f})")
+        standing = _standing_up(q, w, lateral, others)
+        if standing is not None:
+            up_axis, how = standing
+            lateral, up_axis = _snapped_pair(lateral, up_axis)
+            found.append(how)
     # The symmetry plane through the mesh's centre of area along the lateral axis.
     side = q @ lateral
     along = q @ up_axis
-    if up == "auto" and _head_down(side, along, w):
+    if up == "auto" and standing is None and _head_down(side, along, w):
         up_axis = -up_axis
         along = -along
     depth_axis = np.cross(up_axis, lateral)
@@ -102,6 +110,71 @@ def find_frame(points, area, up="auto", facing="auto"):
     unit, unit_name = min(UNITS, key=lambda u: abs(np.log(height * u[0] / TYPICAL_HEIGHT)))
     found.append(f"height {height:.4g} file units, read as {unit_name} ({height * unit:.2f} m)")
     return Frame(rotation, origin, height, unit, unit_name, found)
+
+
+def _standing_up(q, w, lateral, others):
+    """(up, how) of a body standing on two feet, or None: of the directions in the symmetry plane along
+    the other principal axes, those with two soles at their low end (two clusters, one each side of the
+    plane); up from there is the axis when the body is balanced on its soles along it (its centre of
+    area above them), else the balanced direction itself (a body held level, such as a creature's)."""
+    side = q @ lateral
+    side = side - w @ side
+    best = None
+    for axis in others:
+        for u in (axis, -axis):
+            if not _two_feet(q @ u, side, w):
+                continue
+            b = _balanced(q, w, u, side, lateral)
+            if b is None:
+                continue
+            angle = float(np.degrees(np.arccos(np.clip(b @ u, -1.0, 1.0))))
+            if best is None or angle < best[0]:
+                best = (angle, u, b)
+    if best is None:
+        return None
+    angle, u, b = best
+    if angle < AGREES:
+        return u, f"up along the long axis {_name(u)}, two feet at its low end"
+    return b, f"up {_name(b)}: balanced on two feet ({angle:.0f} degrees off the principal axis)"
+
+
+def _two_feet(along, side, w):
+    """Whether the lowest slab along `along` is two soles: apart from the plane, on both sides of it."""
+    span = np.ptp(along)
+    low = along < along.min() + SLAB * span
+    total = w[low].sum()
+    near = w[low & (np.abs(side) < FEET_GAP * span)].sum()
+    left = w[low & (side < 0)].sum()
+    return near < 0.05 * total and min(left, total - left) > 0.3 * total
+
+
+def _balanced(q, w, u, side, lateral, rounds=8):
+    """The direction from the soles' contact up to the centre of area (q is centred on it), found again
+    from the soles along each new estimate; None when the lowest slab stops being two feet."""
+    for _ in range(rounds):
+        along = q @ u
+        low = along < along.min() + 0.5 * SLAB * np.ptp(along)
+        contact = np.average(q[low], axis=0, weights=w[low] + 1e-300)
+        b = -contact - (-contact @ lateral) * lateral
+        b /= np.linalg.norm(b)
+        if not _two_feet(q @ b, side, w):
+            return None
+        if np.degrees(np.arccos(np.clip(b @ u, -1.0, 1.0))) < 0.05:
+            return b
+        u = b
+    return u
+
+
+def _snapped_pair(lateral, up):
+    """The lateral and up axes replaced by the file's own when both lie within SNAP_DEGREES of them."""
+    eye = np.eye(3)
+    out = []
+    for a in (lateral, up):
+        k = int(np.argmax(np.abs(a)))
+        if abs(a[k]) < np.cos(np.radians(SNAP_DEGREES)):
+            return lateral, up
+        out.append(eye[k] * np.sign(a[k]))
+    return (out[0], out[1]) if abs(out[0] @ out[1]) < 0.5 else (lateral, up)
 
 
 def _mid(body, w, height):

@@ -47,6 +47,17 @@ class Surface:
         k = int(np.argmax(pairs[:, 1] - pairs[:, 0]))
         return origin + direction * pairs[k].mean()
 
+    def inside_stretch(self, origin, direction):
+        """Midpoint of the stretch of the line through origin inside the mesh that holds origin (else
+        the longest), or None."""
+        t = self.hits(origin, np.asarray(direction, float))
+        if len(t) < 2:
+            return None
+        pairs = t[: len(t) // 2 * 2].reshape(-1, 2)
+        holding = np.flatnonzero((pairs[:, 0] <= 0) & (pairs[:, 1] >= 0))
+        k = int(holding[0]) if len(holding) else int(np.argmax(pairs[:, 1] - pairs[:, 0]))
+        return origin + direction * pairs[k].mean()
+
     def pulled_inside(self, point, reference, samples=24):
         """The point if it is inside, else the point between `reference` and it where the mesh is left,
         moved back a fifth of the way (or the reference when even that is outside)."""
