@@ -96,6 +96,20 @@ def test_vmc_stream_drives_both_sample_avatars_records_and_bakes(tmp_path):
     assert bpy.ops.zzavatar.bake_take() == {"FINISHED"}
     action = human.animation_data.action
     assert action is not None and action.frame_range[1] - action.frame_range[0] >= 30
+    # the take kept the fingers and eyes (bones beyond the template) and the blend shape; played
+    # back, the blend shape is set on the mesh's shape key of that name again
+    from zzavatar_addon.sources.files import TakeSource
+    from zzavatar_addon.vmc.bones import BLEND_SHAPES, HUMAN_BODY_BONES
+    kept = [HUMAN_BODY_BONES.index(b) for b in ("LeftEye", "RightEye", "LeftMiddleDistal", "RightThumbDistal")]
+    assert np.isfinite(take.bones[:, kept]).all()
+    assert (take.blends[:, BLEND_SHAPES.index("Joy")] == 0.75).all()
+    smile.value = 0.0
+    runtime.start(bpy.context, source=TakeSource(path))
+    try:
+        _ticks(0.3)
+    finally:
+        runtime.stop()
+    assert smile.value == pytest.approx(0.75)
 
 
 def test_play_and_bake_listen_on_a_vmc_address(tmp_path):

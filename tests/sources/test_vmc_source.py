@@ -338,3 +338,60 @@ def test_the_child_works_for_the_package_installed_as_an_extension(tmp_path):
         sys.path.remove(str(tmp_path))
         for name in [m for m in sys.modules if m == "bl_ext" or m.startswith("bl_ext.")]:
             del sys.modules[name]
+
+
+def test_fingers_eyes_and_blend_shapes_are_kept_in_the_take(tmp_path):
+    """A stream with finger, eye and blend-shape messages, recorded by the live session: the
+    take holds every bone sent (the template has no joint for the eyes or the middle finger's
+    tip bone) at its received place, and the blend-shape values; played back, both return."""
+    from zzavatar_addon.session.live import LiveSession
+    from zzavatar_addon.sources.files import TakeSource
+    from zzavatar_addon.takes.format import TakeWriter, read_take
+    from zzavatar_addon.vmc.bones import BLEND_SHAPES, HUMAN_BODY_BONES
+    from zzavatar_addon.vmc.frames import world_transforms
+    stream = BvhStream(shared_file("bvh", "cmu_13_26_wave.bvh"), slice(0, 120, 4))
+    for f, msgs in enumerate(stream.messages):      # Joy rises over the take, Blink_L shut throughout
+        msgs[-2:-2] = [("/VMC/Ext/Blend/Val", ["Joy", f / 100]), ("/VMC/Ext/Blend/Val", ["blink_l", 1.0]),
+                       ("/VMC/Ext/Blend/Apply", [])]
+    path = tmp_path / "vmc.zztake"
+    with VmcSource(port=0, max_rate=None, queue_size=64) as source:
+        session = LiveSession(source)
+        session.running = True
+        session.start_recording(TakeWriter(path, source.kind, **source.take_layout))
+        send(stream, source.port, source=source)
+        _until(lambda: source.stats.received == len(stream))
+        session.tick()
+        session.stop_recording()
+    take = read_take(path)
+    assert len(take) == len(stream) and take.bone_names == HUMAN_BODY_BONES and take.blend_shape_names == BLEND_SHAPES
+    eye, tip = HUMAN_BODY_BONES.index("LeftEye"), HUMAN_BODY_BONES.index("LeftMiddleDistal")
+    ring = HUMAN_BODY_BONES.index("LeftRingProximal")
+    assert np.isfinite(take.bones[:, [eye, tip]]).all() and np.isnan(take.bones[:, ring]).all()   # ring: not sent
+    # the finger tip where the test's own maths puts it (the template's hand tip is on it)
+    np.testing.assert_allclose(take.bones[:, tip, :3], stream.expected[:, INDEX["INDEX_LEFT"]], atol=1e-5)
+    joy, blink = BLEND_SHAPES.index("Joy"), BLEND_SHAPES.index("Blink_L")
+    np.testing.assert_allclose(take.blends[:, joy], np.arange(len(stream)) / 100, atol=1e-6)
+    assert (take.blends[:, blink] == 1.0).all() and np.isnan(np.delete(take.blends, [joy, blink], axis=1)).all()
+    # the rotations too: the frame rebuilt from the stream's first messages
+    frame = _frame_of(stream.messages[0])
+    pos, rot, _ = world_transforms(frame)
+    np.testing.assert_allclose(take.bones[0, eye, :3], pos[eye], atol=1e-5)
+    np.testing.assert_allclose(np.abs(np.einsum("i,i", take.bones[0, tip, 3:], rot[tip])), 1.0, atol=1e-5)
+    played = TakeSource(path, speed=None, threaded=False, batch=1000)
+    played.start()
+    back = played.refresh()
+    assert len(back) == len(stream) and played.blends == {"Joy": pytest.approx((len(stream) - 1) / 100),
+                                                           "Blink_L": 1.0}
+    np.testing.assert_allclose(back[-1].bones[tip], take.bones[-1, tip])
+
+
+def _frame_of(messages):
+    frame = VmcFrame()
+    for address, args in messages:
+        if address == "/VMC/Ext/Bone/Pos":
+            i = BONE_INDEX[args[0]]
+            frame.bones[i] = np.float32(args[1:8])
+            frame.sent[i] = True
+        elif address == "/VMC/Ext/Root/Pos":
+            frame.root = np.float32(args[1:8])
+    return frame

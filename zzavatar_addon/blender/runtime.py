@@ -128,11 +128,11 @@ def tick(context):
 
 
 def _apply_blends(rt):
-    """A VMC sender's blend shapes onto the avatars' shape keys of the same name (any case)."""
-    blends = getattr(rt.session.source, "blends", None)
-    if not blends or blends is rt.applied_blends:
+    """The source's blend shapes (a VMC sender's, a take's) onto the avatars' shape keys of the
+    same name (any case)."""
+    blends = rt.session.source.blends
+    if not blends or blends == rt.applied_blends:
         return
-    from ..vmc.bones import BLEND_SHAPES
     rt.applied_blends = blends
     for name in rt.drivers:
         obj = bpy.data.objects.get(name)
@@ -141,8 +141,8 @@ def _apply_blends(rt):
             if keys is None:
                 continue
             by_name = {k.name.lower(): k for k in keys.key_blocks}
-            for index, value in blends.items():
-                key = by_name.get(BLEND_SHAPES[index].lower())
+            for name, value in blends.items():
+                key = by_name.get(name.lower())
                 if key is not None:
                     key.value = min(max(value, key.slider_min), key.slider_max)
 
@@ -244,7 +244,8 @@ def start_recording(context, folder=None):
     scene = context.scene
     meta = {"scene": scene.name, "start_frame": scene.frame_current, "fps": scene.render.fps / scene.render.fps_base,
             "blend": bpy.data.filepath}
-    writer = TakeWriter(path, _runtime.session.source.kind, meta=meta)
+    source = _runtime.session.source
+    writer = TakeWriter(path, source.kind, meta=meta, **source.take_layout)
     _runtime.session.start_recording(writer)
     _runtime.take_start_frame = scene.frame_current
     return path

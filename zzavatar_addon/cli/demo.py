@@ -90,7 +90,8 @@ def _demo(bpy, samples, output, out, args):
         session.start()
         record = output / "demo_take.zztake"
         session.start_recording(TakeWriter(record, source.kind, overwrite=True,
-                                           meta={"name": "demo_take", "source": str(take_path)}))
+                                           meta={"name": "demo_take", "source": str(take_path)},
+                                           **source.take_layout))
         try:
             work = drive(session, source, armatures[0], out)
         finally:

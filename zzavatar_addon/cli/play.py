@@ -242,7 +242,8 @@ def play(bpy, args, out, armature, mesh):
         record = Path(args.record) if args.record else live_take_path(args)
         record.parent.mkdir(parents=True, exist_ok=True)
         session.start_recording(TakeWriter(record, source.kind, meta={"name": record.stem,
-                                                                      "source": str(args.source)}))
+                                                                      "source": str(args.source)},
+                                           **source.take_layout))
     try:
         work = drive(session, source, armature, out, args.realtime or live, args.tick_rate, args.frames,
                      seconds=args.seconds if live else None)
@@ -264,7 +265,8 @@ def capture(args, out):
     record = live_take_path(args)
     record.parent.mkdir(parents=True, exist_ok=True)
     session.start()
-    session.start_recording(TakeWriter(record, source.kind, meta={"name": record.stem, "source": args.source}))
+    session.start_recording(TakeWriter(record, source.kind, meta={"name": record.stem, "source": args.source},
+                                       **source.take_layout))
     try:
         drive(session, source, None, out, True, TICK_RATE, seconds=args.seconds)
     finally:

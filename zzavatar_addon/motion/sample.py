@@ -67,6 +67,14 @@ class PoseSample:
                 f"{int((self.states == INFERRED).sum())} inferred>")
 
 
+class RichSample(PoseSample):
+    """A PoseSample with what its sender gave beyond the template: its own bones (B, 7: world
+    position xyz and rotation wxyz in the sample's space, NaN where not sent) and blend-shape
+    values (S,; NaN where not set), in the order its source's `take_layout` names them."""
+
+    __slots__ = ("bones", "blends")
+
+
 def from_source(joint_map, positions, states=None, timestamp=0.0, orientations=None, user_id=0):
     """A PoseSample from a sensor's joints in its own order (a core.joint_maps.JointMap);
     template joints the sensor lacks get state 0 (not tracked) and position NaN."""

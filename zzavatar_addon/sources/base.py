@@ -9,7 +9,7 @@ import numpy as np
 
 from ..core.errors import ZZError
 from ..core.queues import drain, put_newest
-from ..motion.sample import TRACKED, PoseSample
+from ..motion.sample import TRACKED, PoseSample, RichSample
 
 
 class SourceStats:
@@ -54,6 +54,8 @@ class PoseSource:
 
     kind = "none"
     version = "1"
+    # What its samples carry beyond the template, for takes: {"bones": names, "blend_shapes": names}
+    take_layout = {}
 
     def __init__(self, clock=time.monotonic, stale_after=0.5):
         self.clock = clock
@@ -64,6 +66,7 @@ class PoseSource:
         self.running = False
         self._latest = {}
         self._arrived = {}
+        self.blends = {}        # blend-shape values in force {name: value} (sources that have them)
 
     def getVersion(self):
         """The report's ZZkinect name for `version`."""
@@ -138,15 +141,17 @@ class PoseSource:
 
 
 class Recording:
-    """Samples held as arrays for playback: timestamps (N,), positions (N,25,3), states (N,25)."""
+    """Samples held as arrays for playback: timestamps (N,), positions (N,25,3), states (N,25);
+    bones (N,B,7) and blends (N,S) make its samples RichSamples."""
 
-    def __init__(self, timestamps, positions, states, orientations=None, user_ids=None):
+    def __init__(self, timestamps, positions, states, orientations=None, user_ids=None, bones=None, blends=None):
         self.timestamps = np.asarray(timestamps, dtype=np.float64)
         self.positions = np.asarray(positions, dtype=np.float64)
         self.states = np.asarray(states, dtype=np.int8)
         self.orientations = orientations
         n = len(self.timestamps)
         self.user_ids = np.zeros(n, dtype=np.int64) if user_ids is None else np.asarray(user_ids)
+        self.bones, self.blends = bones, blends
         if n == 0:
             raise ZZError("the recording has no samples")
         if self.positions.shape != (n, 25, 3) or self.states.shape != (n, 25):
@@ -164,8 +169,14 @@ class Recording:
 
     def sample(self, i, time_offset=0.0):
         ori = None if self.orientations is None else self.orientations[i]
-        return PoseSample.of_arrays(self._times[i] + time_offset, self.positions[i], self.states[i],
-                                    ori, self._users[i])
+        if self.bones is None and self.blends is None:
+            return PoseSample.of_arrays(self._times[i] + time_offset, self.positions[i], self.states[i],
+                                        ori, self._users[i])
+        s = RichSample.of_arrays(self._times[i] + time_offset, self.positions[i], self.states[i], ori,
+                                 self._users[i])
+        s.bones = None if self.bones is None else self.bones[i]
+        s.blends = None if self.blends is None else self.blends[i]
+        return s
 
 
 class FileSource(PoseSource):

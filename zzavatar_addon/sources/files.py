@@ -40,8 +40,18 @@ class TakeSource(_PathSource):
         if take.joints != JOINTS:
             raise ZZError("the take's joints are not the template's 25 Kinect v2 joints", self.path)
         self.take = take
+        self.take_layout = {key: names for key, names in (("bones", take.bone_names),
+                                                          ("blend_shapes", take.blend_shape_names)) if names}
         return Recording(take.timestamps, take.positions, take.states, take.orientations,
-                         take.user_ids)
+                         take.user_ids, take.bones, take.blends)
+
+    def _pull(self):
+        samples = super()._pull()
+        names = self.take_layout.get("blend_shapes")
+        if samples and names:
+            values = samples[-1].blends
+            self.blends = {name: float(v) for name, v in zip(names, values) if np.isfinite(v)}
+        return samples
 
 
 class KinectCsvSource(_PathSource):

@@ -16,6 +16,7 @@ import time
 from ..core import child as children
 from ..core.errors import ZZError
 from ..core.queues import drain, put_newest
+from ..vmc.bones import BLEND_SHAPES, TAKE_LAYOUT
 from ..vmc.listen import Listener
 from ..vmc.receiver import VmcParser
 from .base import PoseSource
@@ -65,6 +66,7 @@ class VmcSource(PoseSource):
     be used ("" while one is)."""
 
     kind = "vmc"
+    take_layout = TAKE_LAYOUT
 
     def __init__(self, host=DEFAULT_HOST, port=DEFAULT_PORT, clock=time.monotonic, stale_after=0.5,
                  queue_size=8, user_id=0, max_rate=MAX_RATE, receive_in="process"):
@@ -90,7 +92,6 @@ class VmcSource(PoseSource):
         self._child = None
         self._thread = None
         self._stop = threading.Event()
-        self.blends = {}            # the blend-shape values {index in vmc.bones.BLEND_SHAPES: value} of the last sample
         self.packet_arrival = None  # clock time the datagram completing the last sample arrived
 
     @property
@@ -242,7 +243,7 @@ class VmcSource(PoseSource):
         if not self.running:
             return []
         if items:
-            self.blends = items[-1][1]
+            self.blends = {BLEND_SHAPES[i]: v for i, v in items[-1][1].items()}
             self.packet_arrival = items[-1][2]
         if not self.status.startswith("error"):
             self.status = self.describe()

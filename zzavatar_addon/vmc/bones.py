@@ -118,3 +118,5 @@ BLEND_SHAPES = tuple(dict.fromkeys(_VRM0 + _VRM1 + _ARKIT))
 BLEND_LOOKUP = {}
 for _i, _name in enumerate(BLEND_SHAPES):
     BLEND_LOOKUP.setdefault(_name.lower(), _i)
+# What a VMC take keeps beyond the template (takes.format.TakeWriter's bones and blend_shapes).
+TAKE_LAYOUT = {"bones": HUMAN_BODY_BONES, "blend_shapes": BLEND_SHAPES}

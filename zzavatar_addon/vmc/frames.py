@@ -12,8 +12,8 @@ import numpy as np
 
 from ..core.skeleton import INDEX, JOINTS, y_up_to_z_up
 from ..motion import quaternions as qt
-from ..motion.sample import INFERRED, NOT_TRACKED, TRACKED, PoseSample
-from .bones import BONE_COUNT, DEPTH, PARENT_CANDIDATES, TEMPLATE_RULES
+from ..motion.sample import INFERRED, NOT_TRACKED, TRACKED, RichSample
+from .bones import BLEND_SHAPES, BONE_COUNT, DEPTH, PARENT_CANDIDATES, TEMPLATE_RULES
 
 _FLIP = np.array([1.0, 1.0, -1.0])
 # Bones by depth in the humanoid tree: every parent a bone can have lies in an earlier level.
@@ -96,8 +96,10 @@ def parent_indices(sent):
 
 
 def to_sample(frame, timestamp, user_id=0):
-    """The frame as a template PoseSample (camera space) with joint orientations, or None
-    without Hips (nothing to stand on); joints without their bones: not tracked."""
+    """The frame as a template sample (camera space) with joint orientations, or None without
+    Hips (nothing to stand on); joints without their bones: not tracked. It is a RichSample:
+    every HumanBodyBone's world position and rotation (fingers, eyes, jaw too) and the
+    blend-shape values in force (vmc.bones.TAKE_LAYOUT's order), for takes."""
     if not frame.sent[0]:
         return None
     pos, rot, local_p = world_transforms(frame)
@@ -123,4 +125,9 @@ def to_sample(frame, timestamp, user_id=0):
             out_o[j] = rot[orient]
     bad = ~np.isfinite(out_p).all(axis=1)
     states[bad] = NOT_TRACKED
-    return PoseSample.of_arrays(float(timestamp), out_p, states, out_o, int(user_id))
+    blends = np.full(len(BLEND_SHAPES), np.nan)
+    if frame.blends:
+        blends[list(frame.blends)] = list(frame.blends.values())
+    s = RichSample.of_arrays(float(timestamp), out_p, states, out_o, int(user_id))
+    s.bones, s.blends = np.concatenate([pos, rot], axis=1), blends
+    return s
