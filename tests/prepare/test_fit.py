@@ -37,18 +37,16 @@ def test_humanoid_stripped_turned_rescaled_moved(move):
 @pytest.mark.parametrize("move", MOVES, ids=[m[0] for m in MOVES])
 def test_creature_stripped_turned_rescaled_moved(move):
     """The forward-leaning creature with a tail (2.9 m long, 1.9 m tall): up from its two feet, the
-    tail an end on the symmetry plane, the spine from the hips to the neck, the raised ankles. Measured:
-    every joint but ROOT within 4% of the height (at most 3.9%), ROOT 5.1-5.5% (the template puts it
-    41% of the way from the waist to the torso, this rig at a quarter), mean 1.9%."""
+    tail an end on the symmetry plane, the spine from the hips to the neck, the raised ankles, with the
+    humanoid's limits (measured: at most 3.9% of the height, the waist; mean 1.6%)."""
     mesh, truth = stripped("creature", move)
     fit = fit_mesh(mesh)
     height = fit.frame.height
     error = np.linalg.norm(fit.joints - truth, axis=1) / height
-    rest = np.array([e for name, e in zip(JOINTS, error) if name != "ROOT"])
-    worst = [n for n in JOINTS if n != "ROOT"][int(np.argmax(rest))]
-    assert rest.max() < 0.04, f"{worst} is {rest.max():.3f} of the height from the true joint"
-    assert error[INDEX["ROOT"]] < 0.06
+    worst = JOINTS[int(np.argmax(error))]
+    assert error.max() < 0.04, f"{worst} is {error.max():.3f} of the height from the true joint"
     assert error.mean() < 0.02
+    assert any("balanced on two feet" in note for note in fit.notes)     # not along its long axis
     for left, right in PAIRS:
         found = fit.position(left) - fit.position(right)
         true = truth[INDEX[left]] - truth[INDEX[right]]

@@ -23,11 +23,13 @@ STEP = 0.01             # slices this share of the height apart
 GROWTH = 1.25           # a slice this much wider than 4 slices before has reached the trunk
 BELLY = 0.55            # height share where the geodesic distances start
 FOOT_REACH = 0.2        # feet end below this share of the height
+HAND_SIDE = 0.03        # a hand's end lies at least this far off the symmetry plane (share of height)
 HEAD_SIDE = 0.1         # the head's end lies this close to the symmetry plane (share of height)
 ACROSS = 0.03           # share of a slice's area across the symmetry plane: the leg has met the other
 LIMB = 0.8              # a limb end reaching this share of the five's median counts as a limb
 HEAD_TOP = 0.85         # the head's end is above this share of the height
 ANKLE = 0.048           # ankle height (share of the body's height)
+ROOT_ABOVE_HIPS = 0.118 # the template's root lies this share of the height from its hips along the spine
 NARROWING = 0.9         # a head's slices have narrowed to this share of its widest once past it
 RAISED = 1.5           # an ankle bend above this many ankle heights is a raised ankle
 BEND = 20.0             # degrees: a limb's axis turning by this much at a joint shows the joint
@@ -133,7 +135,7 @@ def _name_ends(found, points, h, hints):
     middle = [e for e in rest if abs(pos[e[0]][0]) < HEAD_SIDE * h]
     named = dict(feet)
     for side, sign in (("LEFT", -1.0), ("RIGHT", 1.0)):
-        mine = [e for e in rest if pos[e[0]][0] * sign > 0 and pos[e[0]][1] >= FOOT_REACH * h]
+        mine = [e for e in rest if pos[e[0]][0] * sign > HAND_SIDE * h and pos[e[0]][1] >= FOOT_REACH * h]
         off = [e for e in mine if e not in middle]
         if not mine:
             raise ZZError(f"not a humanoid: no {side.lower()} hand found")
@@ -235,11 +237,11 @@ def _leg(j, side, points, area, field, tip, h, step, notes, surface=None):
     last = int(0.3 * h / step) + (int(over[0]) - 1 if len(over) else len(sl.across) - 1)
     top = sl.centre[last]
     r = sl.radius[last]
-    ankle_d, knee_d = _leg_bends(sl, last, h, step)
+    ankle_d, knee_d, ankle, knee = _leg_bends(sl, last, h, step)
     hip = _hip(sl, knee_d, last, h, surface)
     j["HIP_" + side] = top + np.array([0.0, 0.8 * r, 0.0]) if hip is None else hip
-    j["ANKLE_" + side] = _at(sl, ankle_d)
-    j["KNEE_" + side] = _at(sl, knee_d)
+    j["ANKLE_" + side] = _at(sl, ankle_d) if ankle is None else ankle
+    j["KNEE_" + side] = _at(sl, knee_d) if knee is None else knee
     j["FOOT_" + side] = _at(sl, 1.5 * step)
 
 
@@ -289,43 +291,57 @@ def _leg_bends(sl, last, h, step):
     n = len(c)
     if n < 12:
         ankle_d = _off_the_foot(sl, last, h, step)
-        return ankle_d, 0.5 * (ankle_d + sl.distance[last])
+        return ankle_d, 0.5 * (ankle_d + sl.distance[last]), None, None
     # squared distances from the best line through c[i:k], for all i < k, from running sums
     s1 = np.vstack([np.zeros(3), np.cumsum(c, 0)])
     s2 = np.concatenate([np.zeros((1, 3, 3)), np.cumsum(c[:, :, None] * c[:, None, :], 0)])
-
-    def cost(i, k):
-        m = k - i
-        mean = (s1[k] - s1[i]) / m
-        cov = (s2[k] - s2[i]) / m - np.outer(mean, mean)
-        vals, vecs = np.linalg.eigh(cov)
-        return m * float(vals[0] + vals[1]), vecs[:, 2]
-
     least = 3
-    table = {}
-    for i in range(0, n):
-        for k in range(i + least, n + 1):
-            table[i, k] = cost(i, k)
-    best = None
-    for a in range(least, n - 2 * least + 1):
-        for b in range(a + least, n - least + 1):
-            total = table[0, a][0] + table[a, b][0] + table[b, n][0]
-            if best is None or total < best[0]:
-                best = (total, a, b)
-    _, a, b = best
+    i, k = np.triu_indices(n + 1, least)
+    m = (k - i)[:, None]
+    mean = (s1[k] - s1[i]) / m
+    cov = (s2[k] - s2[i]) / m[:, :, None] - mean[:, :, None] * mean[:, None, :]
+    vals = np.linalg.eigvalsh(cov)
+    cost = np.full((n + 1, n + 1), np.inf)
+    cost[i, k] = m[:, 0] * (vals[:, 0] + vals[:, 1])
+    total = cost[0, :, None] + cost + cost[None, :, n]        # runs 0..a, a..b, b..n
+    a, b = np.unravel_index(int(np.argmin(total)), total.shape)
+
+    def line(x, y):
+        """(direction, mean) of the best line through c[x:y]."""
+        q = c[x:y]
+        centre = q.mean(0)
+        return np.linalg.eigh(np.cov((q - centre).T))[1][:, 2], centre
 
     def turn(d0, d1):
         return float(np.degrees(np.arccos(np.clip(abs(d0 @ d1), -1.0, 1.0))))
 
-    foot, shin, thigh = table[0, a][1], table[a, b][1], table[b, n][1]
+    foot, shin, thigh = line(0, a), line(a, b), line(b, n)
     ankle_d = 0.5 * (sl.distance[ok[a - 1]] + sl.distance[ok[a]])
-    if turn(foot, shin) < BEND or c[a, 1] < RAISED * ANKLE * h:
-        ankle_d = _off_the_foot(sl, last, h, step)
-    if turn(shin, thigh) >= BEND:
+    ankle = _corner(foot, shin, 0.5 * (c[a - 1] + c[a]), sl.radius[ok[a]])
+    if turn(foot[0], shin[0]) < BEND or c[a, 1] < RAISED * ANKLE * h:
+        ankle_d, ankle = _off_the_foot(sl, last, h, step), None
+    if turn(shin[0], thigh[0]) >= BEND:
         knee_d = 0.5 * (sl.distance[ok[b - 1]] + sl.distance[ok[b]])
+        knee = _corner(shin, thigh, 0.5 * (c[b - 1] + c[b]), sl.radius[ok[b]])
     else:
-        knee_d = 0.5 * (ankle_d + sl.distance[last])
-    return ankle_d, knee_d
+        knee_d, knee = 0.5 * (ankle_d + sl.distance[last]), None
+    return ankle_d, knee_d, ankle, knee
+
+
+def _corner(run0, run1, at, radius):
+    """Where two straight runs of a bent limb's axis meet (the closest points of their lines), when
+    that lies within a limb radius of `at` (the slices' centres there cut the bend's inside corner)."""
+    d0, m0 = run0
+    d1, m1 = run1
+    w = m0 - m1
+    b = d0 @ d1
+    denom = 1.0 - b * b
+    if denom < 1e-9:
+        return None
+    t0 = (b * (d1 @ w) - (d0 @ w)) / denom
+    t1 = ((d1 @ w) - b * (d0 @ w)) / denom
+    p = 0.5 * (m0 + t0 * d0 + m1 + t1 * d1)
+    return p if np.linalg.norm(p - at) < radius else None
 
 
 def _head(j, points, area, field, h, step, surface):
@@ -356,7 +372,9 @@ def _head(j, points, area, field, h, step, surface):
 
 def _spine(j, points, h, surface):
     """Waist, root and torso on the symmetry plane along the line from the hips to the neck, each
-    halfway through the body across that line (a level trunk as well as an upright one)."""
+    halfway through the body across that line (a level trunk as well as an upright one): the waist
+    level with the hips, the torso with the shoulders, the root as far from the hips as the template's
+    (a share of the height, not of the trunk: the pelvis does not lengthen with a long trunk)."""
     hips = 0.5 * (j["HIP_LEFT"] + j["HIP_RIGHT"])
     shoulders = 0.5 * (j["SHOULDER_LEFT"] + j["SHOULDER_RIGHT"])
     base = np.array([0.0, hips[1], hips[2]])
@@ -364,7 +382,7 @@ def _spine(j, points, h, surface):
     axis /= np.linalg.norm(axis) + 1e-300
     waist = -0.015 * h
     torso = (shoulders - base) @ axis - 0.01 * h
-    root = waist + 0.41 * (torso - waist)
+    root = min(ROOT_ABOVE_HIPS * h, waist + 0.7 * (torso - waist))
     for name, s in (("WAIST", waist), ("TORSO", torso), ("ROOT", root)):
         j[name] = _mid_across(points, base + s * axis, axis, h, surface)
 
