@@ -165,3 +165,45 @@ def test_demo_records_a_vmc_sender_first(tmp_path):
     captured = list(tmp_path.glob("vmc_capture_*.zztake"))
     assert len(captured) == 1 and len(read_take(captured[0])) >= 20
     assert list(tmp_path.glob("*.blend"))
+
+
+def test_ni_mate_drives_the_avatar_through_the_panel_source():
+    """NI mate's skeleton (the sample take's joints sent as NI mate lays them out, by python-osc's
+    client) drives the sample humanoid through the panel's NI mate source."""
+    import threading
+
+    from ..sources.test_nimate_source import DEFAULT_NAMES, _take_frames
+    from pythonosc.udp_client import SimpleUDPClient
+    from zzavatar_addon.core.joint_maps import OPENNI
+    human, _, _ = import_avatar(bpy.context, SAMPLES / "humanoid" / "humanoid.obj")
+    human.zzavatar.filter = "none"          # no smoothing lag: the bones match the sample received
+    settings = bpy.context.scene.zzavatar
+    settings.source, settings.nimate_port = "NIMATE", _free_port()
+    frames = _take_frames(60)
+    stop = threading.Event()
+
+    def perform():
+        client = SimpleUDPClient("127.0.0.1", settings.nimate_port)
+        for positions in frames:
+            if stop.is_set():
+                break
+            for joint, template in zip(OPENNI.source_names, OPENNI.template_index):
+                client.send_message(DEFAULT_NAMES[joint], [float(v) for v in positions[template] * [-100, 100, -100]])
+            client.send_message("/NI_mate_sync", 1.0)
+            stop.wait(1 / 30)
+
+    rt = runtime.start(bpy.context)
+    thread = threading.Thread(target=perform, daemon=True)
+    try:
+        assert rt.session.source.kind == "nimate"
+        thread.start()
+        _ticks(1.5)
+        source = rt.session.source
+        assert rt.session.stats.applied >= 20, rt.session.stats.applied
+        assert "units: cm, z towards the sensor" in source.status and "malformed dropped: none" in source.status
+        worst, checked = _worst_bone_error(human, rt.session.avatars[0].sample)
+        assert checked >= 8 and worst < 5.0, (worst, checked)
+    finally:
+        stop.set()
+        thread.join(5)
+        runtime.stop()

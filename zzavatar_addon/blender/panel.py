@@ -27,10 +27,10 @@ class ZZAVATAR_PT_main(_Panel, bpy.types.Panel):
         col.prop(settings, "source")
         if settings.source == "KINECT":
             col.prop(settings, "emulate")
-        elif settings.source == "VMC":
+        elif settings.source in ("VMC", "NIMATE"):
             row = col.row(align=True)
             row.prop(settings, "vmc_host")
-            row.prop(settings, "vmc_port")
+            row.prop(settings, "vmc_port" if settings.source == "VMC" else "nimate_port")
             if settings.vmc_host.strip() not in ("127.0.0.1", "localhost", "::1", ""):
                 col.label(text="Other machines on the network can send to this port", icon="ERROR")
         else:

@@ -16,6 +16,7 @@ SOURCE_ITEMS = (
     ("KINECT", "Kinect v1", "A Kinect v1 over USB (depth-based tracking)"),
     ("VMC", "VMC sender", "Any tracker sending the VMC protocol (OSC over UDP): XR Animator, "
                           "Webcam Motion Capture, ThreeDPoseTracker, MocapForAll, SlimeVR, mocopi ..."),
+    ("NIMATE", "NI mate", "Delicode NI mate's Full Skeleton over OSC (its 15 joints; Basic or Basic + Orientation)"),
 )
 
 
@@ -95,6 +96,8 @@ class ZZAVATAR_PG_scene(bpy.types.PropertyGroup):
                     "this machine's network address (or 0.0.0.0) lets other machines send to it")
     vmc_port: bpy.props.IntProperty(name="Port", default=39539, min=1, max=65535,
                                     description="UDP port the VMC receiver listens on (the protocol's 39539)")
+    nimate_port: bpy.props.IntProperty(name="Port", default=7000, min=1, max=65535,
+                                       description="UDP port NI mate's Full Skeleton sends to (7000 by default)")
     vmc_send: bpy.props.BoolProperty(
         name="Send VMC", default=False,
         description="Also send the performance as VMC bones to a VMC application (VSeeFace, Warudo, VMC ...)")

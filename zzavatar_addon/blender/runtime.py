@@ -50,10 +50,12 @@ def make_source(settings, clock=None):
     clock = clock or time.monotonic
     if settings.source == "KINECT":
         return kinect_source(emulate=settings.emulate, clock=clock)
-    if settings.source == "VMC":
+    if settings.source in ("VMC", "NIMATE"):
         host = settings.vmc_host.strip() or "127.0.0.1"
-        return vmc_source(f"[{host}]:{settings.vmc_port}" if ":" in host else f"{host}:{settings.vmc_port}",
-                          clock=clock)
+        host = f"[{host}]" if ":" in host else host
+        if settings.source == "VMC":
+            return vmc_source(f"vmc://{host}:{settings.vmc_port}", clock=clock)
+        return vmc_source(f"nimate://{host}:{settings.nimate_port}", clock=clock)
     if not settings.source_path:
         raise ZZError("choose a file to play in the ZZavatar panel (Source > File)")
     return file_source(settings.source, bpy.path.abspath(settings.source_path), clock=clock,

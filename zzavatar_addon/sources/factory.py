@@ -6,7 +6,7 @@ from pathlib import Path
 from ..core.errors import ZZError
 from .bvh import BvhSource
 from .files import AzureSource, KinectCsvSource, TakeSource
-from .vmc import VmcSource, is_vmc_address, parse_address
+from .vmc import VmcSource, address_protocol, is_vmc_address, parse_address
 
 # kind (as the panel names it) -> (file extension, source class)
 FILE_KINDS = {"TAKE": (".zztake", TakeSource), "CSV": (".csv", KinectCsvSource), "BVH": (".bvh", BvhSource),
@@ -22,7 +22,7 @@ def file_source(kind, path, **options):
 
 def source_for_path(path, **options):
     """The pose source for a file by its extension (.zztake, .csv: Kinect v2 or Azure Kinect with a header,
-    .bvh, .json: Azure Kinect), or a VMC receiver for vmc://HOST:PORT."""
+    .bvh, .json: Azure Kinect), or a receiver for vmc://HOST:PORT (a VMC sender) or nimate://HOST:PORT (NI mate)."""
     if is_vmc_address(path):
         return vmc_source(path, clock=options.get("clock", time.monotonic))
     path = Path(path)
@@ -31,13 +31,14 @@ def source_for_path(path, **options):
         if suffix == extension:
             return file_source(kind, path, **options)
     raise ZZError("the source must be a .zztake take, a Kinect v2 or Azure Kinect .csv, a .bvh, an Azure Kinect "
-                  ".json file, or vmc://HOST:PORT", path)
+                  ".json file, vmc://HOST:PORT or nimate://HOST:PORT", path)
 
 
 def vmc_source(address, clock=time.monotonic, **options):
-    """A VMC receiver listening on 'vmc://HOST:PORT' (or 'HOST:PORT'; 127.0.0.1:39539 by default)."""
+    """A VMC receiver listening on 'vmc://HOST:PORT' (or 'HOST:PORT'; 127.0.0.1:39539 by default),
+    or NI mate's on 'nimate://HOST:PORT' (port 7000 by default)."""
     host, port = parse_address(address)
-    return VmcSource(host, port, clock=clock, **options)
+    return VmcSource(host, port, clock=clock, protocol=address_protocol(address) or "vmc", **options)
 
 
 def kinect_source(emulate=False, clock=time.monotonic):

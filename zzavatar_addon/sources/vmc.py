@@ -17,12 +17,13 @@ from ..core import child as children
 from ..core.errors import ZZError
 from ..core.queues import drain, put_newest
 from ..vmc.bones import BLEND_SHAPES, TAKE_LAYOUT
-from ..vmc.listen import Listener
-from ..vmc.receiver import VmcParser
+from ..vmc.nimate import DEFAULT_PORT as NIMATE_PORT
+from ..vmc.listen import PARSERS, Listener
 from .base import PoseSource
 
 DEFAULT_HOST = "127.0.0.1"      # this machine only, unless the user enters another address
 DEFAULT_PORT = 39539            # the protocol's Marionette (receiver) port
+SCHEMES = {"vmc": DEFAULT_PORT, "nimate": NIMATE_PORT}     # vmc://HOST:PORT, nimate://HOST:PORT
 # The socket's receive buffer: a burst of some 40 frames; no larger, so that under a flood the
 # system drops (and counts) datagrams rather than queueing seconds of stale motion.
 RECV_BUFFER = 1 << 18
@@ -30,10 +31,13 @@ MAX_RATE = 120                  # frames a second handed to Blender at most (sen
 CHILD_ERRORS = (OSError, EOFError, ValueError, RuntimeError)
 
 
-def parse_address(text, default_port=DEFAULT_PORT):
-    """(host, port) of 'HOST:PORT', 'vmc://HOST:PORT', ':PORT' or 'HOST' (ZZError when malformed)."""
+def parse_address(text, default_port=None):
+    """(host, port) of 'HOST:PORT', 'vmc://HOST:PORT', 'nimate://HOST:PORT', ':PORT' or 'HOST'
+    (ZZError when malformed); the port defaults to the scheme's (VMC's without one)."""
     raw = str(text).strip()
-    rest = raw[len("vmc://"):] if raw.lower().startswith("vmc://") else raw
+    protocol = address_protocol(raw)
+    rest = raw[len(protocol) + 3:] if protocol else raw
+    default_port = default_port or SCHEMES.get(protocol, DEFAULT_PORT)
     rest = rest.rstrip("/")
     host, sep, port = rest.rpartition(":") if rest.count(":") == 1 or rest.startswith("[") else ("", "", "")
     if not sep:
@@ -48,9 +52,15 @@ def parse_address(text, default_port=DEFAULT_PORT):
     return host, number
 
 
+def address_protocol(text):
+    """'vmc' or 'nimate' for vmc://... or nimate://..., else ''."""
+    scheme, sep, _ = str(text).partition("://")
+    return scheme.lower() if sep and scheme.lower() in SCHEMES else ""
+
+
 def is_vmc_address(text):
-    """Whether a source names a VMC address (vmc://HOST:PORT) rather than a file."""
-    return str(text).lower().startswith("vmc://")
+    """Whether a source names a network address (vmc://HOST:PORT, nimate://HOST:PORT) rather than a file."""
+    return bool(address_protocol(text))
 
 
 class VmcSource(PoseSource):
@@ -63,16 +73,17 @@ class VmcSource(PoseSource):
     counted in `parser.malformed`. A sender silent for `stale_after` seconds, or whose
     /VMC/Ext/OK says it is not tracking, leaves the user not tracked until it sends again.
     receive_in: "process" (the default) or "thread"; `in_process` says why a process could not
-    be used ("" while one is)."""
-
-    kind = "vmc"
-    take_layout = TAKE_LAYOUT
+    be used ("" while one is). protocol: "vmc", or "nimate" for NI mate's skeleton (vmc/nimate.py)."""
 
     def __init__(self, host=DEFAULT_HOST, port=DEFAULT_PORT, clock=time.monotonic, stale_after=0.5,
-                 queue_size=8, user_id=0, max_rate=MAX_RATE, receive_in="process"):
+                 queue_size=8, user_id=0, max_rate=MAX_RATE, receive_in="process", protocol="vmc"):
         super().__init__(clock, stale_after)
         if receive_in not in ("process", "thread"):
             raise ZZError(f"receive_in must be 'process' or 'thread', not '{receive_in}'")
+        if protocol not in PARSERS:
+            raise ZZError(f"the protocol must be one of {', '.join(PARSERS)}, not '{protocol}'")
+        self.protocol = self.kind = protocol
+        self.take_layout = TAKE_LAYOUT if protocol == "vmc" else {}
         self.host = host
         self.port = int(port)
         self.user_id = user_id
@@ -80,7 +91,7 @@ class VmcSource(PoseSource):
         self.receive_in = receive_in
         self.in_process = ""
         self.queue = queue.Queue(maxsize=queue_size)
-        self.parser = VmcParser()   # in a child process: its counts, as the child last told them
+        self.parser = PARSERS[protocol]()   # in a child process: its counts, as the child last told them
         self.untracked = 0          # frames received while the sender said it was not tracking
         self.sender = None          # (address, port) of the last datagram's sender
         self.system_dropped = 0     # datagrams the system dropped, its buffer full (where it says: Linux)
@@ -129,7 +140,7 @@ class VmcSource(PoseSource):
         self._sock = sock
         self.port = sock.getsockname()[1]     # the port bound (0 asks for any free one)
         self.system_dropped = self.coalesced = self.untracked = 0
-        self.parser = VmcParser()
+        self.parser = PARSERS[self.protocol]()
         self._stop.clear()
         self.in_process = self._spawn() if self.receive_in == "process" else "receiving in a thread as asked"
         self.running = True
@@ -147,7 +158,7 @@ class VmcSource(PoseSource):
             child = children.spawn("vmc.serve", pass_fds=() if windows else (self._sock.fileno(),))
         except OSError as exc:
             return f"the receiver process could not start ({exc}): receiving in a thread"
-        cfg = {"user_id": self.user_id, "max_rate": self.max_rate}
+        cfg = {"user_id": self.user_id, "max_rate": self.max_rate, "protocol": self.protocol}
         try:
             if windows:
                 cfg["share"] = self._sock.share(child.pid)
@@ -257,8 +268,9 @@ class VmcSource(PoseSource):
         state = "" if p.performing else ", sender not tracking"
         flood = f", {self.system_dropped} dropped by the system (too many)" if self.system_dropped else ""
         where = f" ({self.in_process})" if self.in_process and self.receive_in == "process" else ""
+        units = getattr(p, "describe_units", lambda: "")()
         return (f"listening on {self.address}, {who}: {p.packets} packets, {p.frames} frames, "
-                f"malformed dropped: {bad}{flood}{state}{where}")
+                f"malformed dropped: {bad}{flood}{state}{where}{', ' + units if units else ''}")
 
     def is_tracking(self, user_id=None):
         return self.parser.performing and super().is_tracking(user_id)

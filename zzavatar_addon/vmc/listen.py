@@ -9,7 +9,7 @@ import socket
 import sys
 import time
 
-from .frames import to_sample
+from .nimate import NiMateParser
 from .receiver import VmcParser
 
 RECV_BYTES = 65536              # larger than any UDP datagram: nothing arrives cut
@@ -17,6 +17,7 @@ IDLE = 0.02                     # seconds of silence after which a pending frame
 # Linux counts the datagrams it dropped on a socket whose buffer was full (socket(7) SO_RXQ_OVFL)
 SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40 if sys.platform.startswith("linux") else None)
 COUNTED = ("packets", "accepted", "messages", "frames", "malformed", "ignored", "loaded", "tracking")
+PARSERS = {"vmc": VmcParser, "nimate": NiMateParser}     # protocol -> its parser
 
 
 class Listener:
@@ -79,7 +80,7 @@ class Listener:
     def counts(self):
         """The parser's counts and ours, as plain values."""
         p = self.parser
-        return {"parser": {name: getattr(p, name) for name in COUNTED}, "untracked": self.untracked,
+        return {"parser": {name: getattr(p, name) for name in COUNTED + p.extra_counts}, "untracked": self.untracked,
                 "sender": self.sender, "system_dropped": self.system_dropped, "coalesced": self.coalesced}
 
     def _frame(self, frame):
@@ -89,7 +90,7 @@ class Listener:
         t = frame.arrival
         if self._last_time is not None and t <= self._last_time:
             t = self._last_time + 1e-6    # two frames in one datagram: times still increase
-        sample = to_sample(frame, t, self.user_id)
+        sample = self.parser.sample(frame, t, self.user_id)
         if sample is None:
             self.parser.ignored += 1
             return

@@ -14,7 +14,7 @@ from pythonosc.osc_bundle import OscBundle
 from pythonosc.osc_message import OscMessage
 
 from .bones import BLEND_LOOKUP, BONE_LOOKUP
-from .frames import VmcFrame
+from .frames import VmcFrame, to_sample
 
 MAX_PACKET = 16384      # bytes; the protocol's bundles stay under 1500
 MAX_DEPTH = 3           # bundles within bundles (the protocol sends one level)
@@ -35,6 +35,9 @@ def _floats(params, start, count):
 
 class VmcParser:
     """Feeds datagrams, returns completed VmcFrames; counts what it drops and ignores."""
+
+    slashless = False       # whether addresses without the leading '/' are messages (NI mate sends them)
+    extra_counts = ()       # attributes told with the counts besides vmc.listen.COUNTED
 
     def __init__(self, max_packet=MAX_PACKET, max_depth=MAX_DEPTH):
         self.max_packet = max_packet
@@ -88,6 +91,10 @@ class VmcParser:
                     done.append(frame)
         return done
 
+    def sample(self, frame, timestamp, user_id=0):
+        """A completed frame as a template sample (None: nothing to stand on)."""
+        return to_sample(frame, timestamp, user_id)
+
     def flush(self):
         """The pending frame (the sender paused), or None."""
         frame, self._frame = self._frame, None
@@ -104,8 +111,8 @@ class VmcParser:
             out = []
             self._walk(OscBundle(data), 1, out)
             return out
-        if OscMessage.dgram_is_message(data):
-            return [OscMessage(data)]
+        if OscMessage.dgram_is_message(data) or (self.slashless and data[:1].isalpha()):
+            return [OscMessage(data)]       # (python-osc's bundles take '/' addresses only)
         raise Malformed("not OSC")
 
     def _check_elements(self, data, depth):
@@ -180,9 +187,11 @@ class VmcParser:
 
     def _current(self, arrival):
         if self._frame is None:
-            self._frame = VmcFrame(arrival)
+            self._frame = self.new_frame(arrival)
         self._frame.arrival = arrival
         return self._frame
+
+    new_frame = VmcFrame
 
     def _bone(self, index, values, arrival):
         done = None

@@ -9,7 +9,7 @@ import threading
 import time
 
 from ..core.child import receive, send
-from .listen import Listener
+from .listen import PARSERS, Listener
 
 COUNTS_EVERY = 0.01     # s: counts alone (no frame) are sent at most this often
 NICE = 10               # under a flood this process would take a whole core: Blender's UI goes first
@@ -22,7 +22,7 @@ def main():
     if hasattr(os, "nice"):
         os.nice(NICE)
     sock = socket.fromshare(cfg["share"]) if "share" in cfg else socket.socket(fileno=cfg["fd"])
-    listener = Listener(sock, time.monotonic, cfg["user_id"], cfg["max_rate"])
+    listener = Listener(sock, time.monotonic, cfg["user_id"], cfg["max_rate"], PARSERS[cfg["protocol"]]())
     stop = threading.Event()
     threading.Thread(target=lambda: (inp.read(), stop.set()), daemon=True).start()   # EOF: Blender stopped
     send(out, ("ready", listener.overflow))
