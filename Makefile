@@ -80,9 +80,11 @@ rigs-demo: venvs
 	    -o out/rigs/$$n --render --render-frame 0.4 2>&1 | grep -E '^(error|/|\.\.)' || true; \
 	done
 
-# Avatars prepared from bare meshes (MakeHuman's base mesh and proxy, and the sample humanoid's skin
-# fitted anew), each with a still of its fitted bones and one driven by the sample take mid-wave, in out/prepare/.
+# Avatars prepared from bare meshes (MakeHuman's base mesh and proxy, and the sample humanoid's and
+# creature's skins fitted anew), each with a still of its fitted bones and one driven by the sample
+# take mid-wave, in out/prepare/.
 prepare-demo: venvs
 	$(DEMO_PY)/bin/python -m zzavatar_addon prepare ../shared/data/meshes/makehuman_base.obj \
 	  ../shared/data/meshes/makehuman_proxy741.obj sample_assets/humanoid/humanoid.obj \
+	  sample_assets/creature/creature.obj \
 	  -o out/prepare --render 2>&1 | grep -Ev '^(OBJ|Writing|Loaded|Fra:|Saved|Time|    )' || true
