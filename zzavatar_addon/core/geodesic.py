@@ -75,20 +75,11 @@ class Graph:
     def components(self, among=None):
         """Component label (n,) of every node and the count; with `among` (n,) bool, of the
         subgraph of those nodes only (-1 for the others)."""
-        lab = np.arange(self.n)
-        src = np.repeat(np.arange(self.n), self.degree)
-        dst = self.dst
+        a, b, _ = self._edges
         if among is not None:
-            keep = among[src] & among[dst]
-            src, dst = src[keep], dst[keep]
-        while True:
-            low = np.minimum(lab[src], lab[dst])
-            new = lab.copy()
-            np.minimum.at(new, src, low)
-            new = new[new]
-            if np.array_equal(new, lab):
-                break
-            lab = new
+            keep = among[a] & among[b]
+            a, b = a[keep], b[keep]
+        lab = min_labels(self.n, a, b)
         if among is None:
             uniq, inv = np.unique(lab, return_inverse=True)
             return inv, len(uniq)
@@ -114,3 +105,20 @@ def roots(pred):
         if np.array_equal(nxt, r):
             return r
         r = nxt
+
+
+def min_labels(n, a, b):
+    """Each of n nodes labelled with the smallest node of its component, for links a-b (each
+    label hooked to the smaller one across a link, then every chain of labels shortened)."""
+    lab = np.arange(n)
+    while True:
+        la, lb = lab[a], lab[b]
+        diff = la != lb
+        if not diff.any():
+            return lab
+        np.minimum.at(lab, np.maximum(la[diff], lb[diff]), np.minimum(la[diff], lb[diff]))
+        while True:
+            nxt = lab[lab]
+            if np.array_equal(nxt, lab):
+                break
+            lab = nxt

@@ -58,20 +58,31 @@ def shape_from_tpose(m):
 
 
 def measure_radii(x, q, assign, dist, radii, default, min_points=8):
-    """Capsule radii from the silhouette: the spread of assigned points across each axis."""
+    """Capsule radii from the silhouette: the spread of assigned points across each axis (the
+    90th percentile of their distance from it, across the view)."""
     radii = radii.copy()
+    sel = np.abs(dist) < 0.06
+    k, p = assign[sel], q[sel]
+    count = np.bincount(k, minlength=len(radii))
+    ok = count >= min_points
+    if not ok.any():
+        return radii
     a, b = x[CAP_A], x[CAP_B]
-    for c in range(len(radii)):
-        sel = (assign == c) & (np.abs(dist) < 0.06)
-        if sel.sum() < min_points:
-            continue
-        p = q[sel]
-        axis = b[c] - a[c]
-        axis /= max(np.linalg.norm(axis), 1e-9)
-        view = p.mean(0)
-        across = np.cross(axis, view)
-        across /= max(np.linalg.norm(across), 1e-9)
-        lateral = np.abs((p - a[c]) @ across)
-        r = np.percentile(lateral, 90) / 0.9
-        radii[c] = np.clip(r, 0.6 * default[c], 1.6 * default[c])
+    axis = b - a
+    axis /= np.maximum(np.linalg.norm(axis, axis=1), 1e-9)[:, None]
+    view = np.stack([np.bincount(k, p[:, i], len(radii)) for i in range(3)], 1) / np.maximum(count, 1)[:, None]
+    across = np.cross(axis, view)
+    across /= np.maximum(np.linalg.norm(across, axis=1), 1e-9)[:, None]
+    lateral = np.abs(np.einsum("ij,ij->i", p - a[k], across[k]))
+    # each capsule's 90th percentile (linear between the two nearest ranks, as np.percentile)
+    order = np.lexsort((lateral, k))
+    lateral = lateral[order]
+    first = np.concatenate([[0], np.cumsum(count)[:-1]])
+    pos = 0.9 * (count - 1)
+    lo = np.floor(pos).astype(np.int64)
+    hi = np.minimum(lo + 1, count - 1)
+    c = np.flatnonzero(ok)
+    v_lo, v_hi = lateral[first[c] + lo[c]], lateral[first[c] + hi[c]]
+    r = (v_lo + (pos[c] - lo[c]) * (v_hi - v_lo)) / 0.9
+    radii[c] = np.clip(r, 0.6 * default[c], 1.6 * default[c])
     return radii

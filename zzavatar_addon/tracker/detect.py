@@ -43,9 +43,10 @@ class Parts:
     d_core: np.ndarray = None
 
 
-def find_parts(g, border, core):
-    """Limbs of one person's surface graph around its torso core."""
-    d_core, pred = g.dijkstra(core)
+def find_parts(g, border, core, geodesic=None):
+    """Limbs of one person's surface graph around its torso core (geodesic: the distances and
+    predecessors from the core, when known)."""
+    d_core, pred = g.dijkstra(core) if geodesic is None else geodesic
     d, p = d_core.copy(), pred.copy()
     label = np.full(g.n, -1)
     tips, paths, owner = [], [], []

@@ -1,5 +1,7 @@
 """Gauss-Newton fit of the capsule body to the user's points, started from a predicted pose."""
 
+import math
+
 import numpy as np
 
 from .body import CAP_A, CAP_B, F, PAIR_A, PAIR_B, PAIR_KIND
@@ -8,6 +10,7 @@ N_FIT = len(F)
 KNEES = [(F[f"HIP_{s}"], F[f"KNEE_{s}"], F[f"ANKLE_{s}"]) for s in ("LEFT", "RIGHT")]
 FEET = [(F[f"ANKLE_{s}"], F[f"FOOT_{s}"]) for s in ("LEFT", "RIGHT")]
 ELBOWS = [(F[f"SHOULDER_{s}"], F[f"ELBOW_{s}"], F[f"WRIST_{s}"]) for s in ("LEFT", "RIGHT")]
+_FOLDS = ((ELBOWS[0], 0.55), (ELBOWS[1], 0.55), (KNEES[0], 0.5), (KNEES[1], 0.5))
 # free-space samples: (joint a, joint b, t) along every capsule axis
 _T = np.array([0.0, 0.5, 1.0])
 FS_A = np.repeat(CAP_A, len(_T))
@@ -15,20 +18,29 @@ FS_B = np.repeat(CAP_B, len(_T))
 FS_T = np.tile(_T, len(CAP_A))
 
 
-def closest_on_capsules(q, x):
+def closest_on_capsules(q, x, qq=None):
     """Per point: parameter t (N, C) of the closest point on every capsule axis, and the
-    distances (N, C) to those axes (by matrix products: no (N, C, 3) temporaries)."""
+    distances (N, C) to those axes (by matrix products: no (N, C, 3) temporaries).
+    qq: the points' squared norms (N,), when the caller has them."""
     a = x[CAP_A]
     ab = x[CAP_B] - a
-    ab2 = np.maximum(np.sum(ab * ab, 1), 1e-12)
-    qab = q @ ab.T - np.sum(a * ab, 1)                     # (q - a) . ab
+    ab2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
+    qab = q @ ab.T - np.einsum("ij,ij->i", a, ab)          # (q - a) . ab
     t = np.clip(qab / ab2, 0.0, 1.0)
-    qa2 = np.sum(q * q, 1)[:, None] - 2.0 * (q @ a.T) + np.sum(a * a, 1)
-    d2 = qa2 - 2.0 * t * qab + t * t * ab2
+    if qq is None:
+        qq = np.einsum("ij,ij->i", q, q)
+    qa2 = qq[:, None] - 2.0 * (q @ a.T) + np.einsum("ij,ij->i", a, a)
+    d2 = qa2 - t * (2.0 * qab - t * ab2)
     return t, np.sqrt(np.maximum(d2, 0.0))
 
 
 _ONE_HOT = np.eye(len(CAP_A))
+_EYE3 = np.eye(3)
+_DIAG = np.arange(N_FIT * 3) * (N_FIT * 3 + 1)          # flat indices of a (63, 63) diagonal
+# the free-space rows' Jacobian (S*3, 63) at unit weight: fixed, as the samples sit at fixed t
+_FS_J = np.zeros((len(FS_T), 3, N_FIT, 3))
+_FS_J[np.arange(len(FS_T)), :, FS_A] += (1 - FS_T)[:, None, None] * _EYE3
+_FS_J[np.arange(len(FS_T)), :, FS_B] += FS_T[:, None, None] * _EYE3
 
 
 def _data_normal(k, t, nrm, w, d):
@@ -77,44 +89,53 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
     x = x0.copy()
     iters = params.iterations if iterations is None else iterations
     n = len(q)
+    ar = np.arange(n)
+    qq = np.einsum("ij,ij->i", q, q)
     lengths = shape.lengths
     radii = shape.radii
     lw = 1.0 / (np.array([params.length_sigma, params.rigid_sigma, params.soft_sigma])[PAIR_KIND]
                 * length_scale)
+    m = len(PAIR_A)
+    rows_m = np.arange(m)
+    fs_w = 1.0 / params.freespace_sigma
+    fs_J = (_FS_J * fs_w).reshape(len(FS_T), 3, N_FIT * 3)
+    if targets is not None and len(targets[0]):
+        ti, tp, ts = targets
+        kt = len(ti)
+        Jt = np.zeros((kt, 3, N_FIT, 3))
+        Jt[np.arange(kt), :, ti] = _EYE3[None] / ts[:, None, None]
+        Jt = Jt.reshape(kt * 3, -1)
+    else:
+        ti = None
     stats = {}
     for it in range(iters):
         rows_J, rows_r = [], []
         # data term: every point to its nearest capsule surface (robust Cauchy weights)
-        t, dist = closest_on_capsules(q, x)
+        t, dist = closest_on_capsules(q, x, qq)
         sd = dist - radii[None]
         k = np.argmin(np.abs(sd), 1)
-        ar = np.arange(n)
         d = sd[ar, k]
         inl = np.abs(d) < params.data_outlier
         tt = t[ar, k]
-        cc = x[CAP_A[k]] + tt[:, None] * (x[CAP_B[k]] - x[CAP_A[k]])
+        xa = x[CAP_A[k]]
+        cc = xa + tt[:, None] * (x[CAP_B[k]] - xa)
         nrm = q - cc
-        nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-9)
+        nrm /= np.maximum(np.sqrt(np.einsum("ij,ij->i", nrm, nrm)), 1e-9)[:, None]
         wr = 1.0 / np.sqrt(1.0 + (d / params.data_sigma) ** 2)
         wr = np.where(inl, wr, 0.0) / params.data_sigma
         H_data, g_data = _data_normal(k, tt, nrm, wr, d)
         # pair distances (bones and rigid blocks)
         v = x[PAIR_B] - x[PAIR_A]
-        ln = np.linalg.norm(v, axis=1)
-        u = v / np.maximum(ln, 1e-9)[:, None]
-        m = len(PAIR_A)
+        ln = np.sqrt(np.einsum("ij,ij->i", v, v))
+        u = v * (lw / np.maximum(ln, 1e-9))[:, None]
         Jp = np.zeros((m, N_FIT, 3))
-        Jp[np.arange(m), PAIR_B] += u * lw[:, None]
-        Jp[np.arange(m), PAIR_A] -= u * lw[:, None]
+        Jp[rows_m, PAIR_B] += u
+        Jp[rows_m, PAIR_A] -= u
         rows_J.append(Jp.reshape(m, -1))
         rows_r.append((ln - lengths) * lw)
         # body parts found in this frame
-        if targets is not None and len(targets[0]):
-            ti, tp, ts = targets
-            kt = len(ti)
-            Jt = np.zeros((kt, 3, N_FIT, 3))
-            Jt[np.arange(kt), :, ti] = np.eye(3)[None] / ts[:, None, None]
-            rows_J.append(Jt.reshape(kt * 3, -1))
+        if ti is not None:
+            rows_J.append(Jt)
             rows_r.append(((x[ti] - tp) / ts[:, None]).ravel())
         # temporal prior (its rows are the identity: added to H and g directly below)
         # knees bend backwards only (forward = the pelvis's facing direction)
@@ -130,10 +151,10 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
                 rows_J.append(Jk.reshape(1, -1) / params.knee_sigma)
                 rows_r.append(np.array([g / params.knee_sigma]))
         # elbows and knees cannot fold completely: a minimum root-to-end distance per limb
-        for (ra, mi, en), fold in ((ELBOWS[0], 0.55), (ELBOWS[1], 0.55), (KNEES[0], 0.5), (KNEES[1], 0.5)):
+        for (ra, mi, en), fold in _FOLDS:
             v = x[en] - x[ra]
-            dist_re = np.linalg.norm(v)
-            dmin = fold * (np.linalg.norm(x[mi] - x[ra]) + np.linalg.norm(x[en] - x[mi]))
+            dist_re = _norm(v)
+            dmin = fold * (_norm(x[mi] - x[ra]) + _norm(x[en] - x[mi]))
             if dist_re < dmin:
                 u = v / max(dist_re, 1e-9)
                 Jl = np.zeros((N_FIT, 3))
@@ -143,7 +164,7 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
                 rows_r.append(np.array([(dist_re - dmin) / params.knee_sigma]))
         # feet point forward, not sideways
         left = x[F["HIP_LEFT"]] - x[F["HIP_RIGHT"]]
-        left /= max(np.linalg.norm(left), 1e-9)
+        left /= max(_norm(left), 1e-9)
         for an, ft in FEET:
             Jf = np.zeros((N_FIT, 3))
             Jf[ft] = left
@@ -155,25 +176,19 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
             s = (1 - FS_T)[:, None] * x[FS_A] + FS_T[:, None] * x[FS_B]
             target, wz = frame.lookup(s, radii)
             res = s - target
-            w = 1.0 / params.freespace_sigma
-            ms = len(s)
-            Jf = np.zeros((ms, 3, N_FIT, 3))
-            eye = np.eye(3)
-            Jf[np.arange(ms), :, FS_A] += (1 - FS_T)[:, None, None] * eye * w
-            Jf[np.arange(ms), :, FS_B] += FS_T[:, None, None] * eye * w
-            active = np.linalg.norm(res, axis=1) > 0
-            if active.any():
-                rows_J.append(Jf[active].reshape(-1, N_FIT * 3))
-                rows_r.append(res[active].ravel() * w)
+            active = np.flatnonzero(np.any(res != 0, axis=1))
+            if len(active):
+                rows_J.append(fs_J[active].reshape(-1, N_FIT * 3))
+                rows_r.append(res[active].ravel() * fs_w)
         J = np.concatenate(rows_J)
         r = np.concatenate(rows_r)
         H = J.T @ J + H_data
         g = J.T @ r + g_data
         if prior is not None:
             w2 = 1.0 / params.temporal_sigma ** 2
-            H[np.diag_indices_from(H)] += w2
+            H.flat[_DIAG] += w2
             g += (x - prior).ravel() * w2
-        H[np.diag_indices_from(H)] += params.damping * (np.diag(H).mean() + 1.0)
+        H.flat[_DIAG] += params.damping * (H.flat[_DIAG].mean() + 1.0)
         delta = np.linalg.solve(H, -g)
         step = delta.reshape(N_FIT, 3)
         mx = np.abs(step).max()
@@ -181,10 +196,10 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
             step *= 0.15 / mx
         x = x + step
     # final association for support and quality
-    t, dist = closest_on_capsules(q, x)
+    t, dist = closest_on_capsules(q, x, qq)
     sd = dist - radii[None]
     k = np.argmin(np.abs(sd), 1)
-    d = sd[np.arange(n), k]
+    d = sd[ar, k]
     inl = np.abs(d) < 0.05
     support = np.bincount(k[inl], minlength=len(CAP_A))
     stats["inlier_share"] = float(inl.mean()) if n else 0.0
@@ -200,7 +215,13 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
 
 def _forward(x):
     """Unit facing direction of the pelvis (toward the sensor when facing it)."""
-    left = x[F["HIP_LEFT"]] - x[F["HIP_RIGHT"]]
-    up = x[F["ROOT"]] - x[F["WAIST"]]
-    f = np.cross(left, up)
-    return f / max(np.linalg.norm(f), 1e-9)
+    lx, ly, lz = (x[F["HIP_LEFT"]] - x[F["HIP_RIGHT"]]).tolist()
+    ux, uy, uz = (x[F["ROOT"]] - x[F["WAIST"]]).tolist()
+    f = np.array([ly * uz - lz * uy, lz * ux - lx * uz, lx * uy - ly * ux])
+    return f / max(_norm(f), 1e-9)
+
+
+def _norm(v):
+    """Length of one 3-vector (np.linalg.norm's overhead is most of the time for one)."""
+    a, b, c = v.tolist()
+    return math.sqrt(a * a + b * b + c * c)

@@ -8,6 +8,7 @@ import numpy as np
 from ..core.geodesic import Graph
 
 BRIDGE_STRIDE = 8           # main-part nodes sampled when looking for a fragment's nearest
+BLOCK_PAIRS = 1 << 17       # point-target pairs measured at once (bounds the distance matrix)
 _OFFSETS = ((0, 1), (1, -1), (1, 0), (1, 1))      # right, and the three below: each link once
 
 
@@ -48,23 +49,19 @@ class SurfaceGraph(Graph):
         main_nodes = np.flatnonzero(lab == main)
         mp = self.points[main_nodes]
         a, b, length = self._edges
-        extra = []
         coarse = mp[::BRIDGE_STRIDE]
-        for c in range(count):
-            if c == main:
-                continue
-            nodes = np.flatnonzero(lab == c)
-            # the fragment's node nearest a sparse sample of the main part, then that node's
-            # nearest main node (a hand is found exactly enough; no full distance matrix)
-            i = int(np.argmin(((self.points[nodes][:, None, :] - coarse[None]) ** 2).sum(-1).min(1)))
-            d2 = ((mp - self.points[nodes[i]]) ** 2).sum(-1)
-            j = int(np.argmin(d2))
-            if d2[j] < gap * gap:
-                extra.append((nodes[i], main_nodes[j], float(np.sqrt(d2[j]))))
-        if extra:
-            ea, eb, el = (np.array(v) for v in zip(*extra))
-            self._link(np.concatenate([a, ea]), np.concatenate([b, eb]),
-                       np.concatenate([length, el]))
+        # each fragment's node nearest a sparse sample of the main part, then that node's
+        # nearest main node (a hand is found exactly enough; no full distance matrix)
+        others = np.flatnonzero(lab != main)
+        _, near2 = _nearest(self.points[others], coarse)
+        order = np.lexsort((near2, lab[others]))           # by fragment, nearest first
+        first = np.flatnonzero(np.r_[True, np.diff(lab[others][order]) != 0])
+        ends = others[order[first]]
+        j, d2 = _nearest(self.points[ends], mp)
+        ok = d2 < gap * gap
+        if ok.any():
+            self._link(np.concatenate([a, ends[ok]]), np.concatenate([b, main_nodes[j[ok]]]),
+                       np.concatenate([length, np.sqrt(d2[ok])]))
 
     def subgraph(self, keep):
         """The graph of the nodes `keep` (n,) bool, with the links among them (no distance is
@@ -81,6 +78,18 @@ class SurfaceGraph(Graph):
         if hasattr(self, "inner"):
             out.inner = self.inner[keep]
         return out, index
+
+def _nearest(points, targets):
+    """For each point, the index of its nearest target and the squared distance (in blocks)."""
+    index = np.empty(len(points), np.int64)
+    d2 = np.empty(len(points))
+    rows = max(1, BLOCK_PAIRS // max(len(targets), 1))
+    for s in range(0, len(points), rows):
+        block = ((points[s:s + rows, None, :] - targets[None]) ** 2).sum(-1)
+        index[s:s + rows] = np.argmin(block, 1)
+        d2[s:s + rows] = block[np.arange(len(block)), index[s:s + rows]]
+    return index, d2
+
 
 def fill_holes(z, passes=2, min_neighbours=5, max_spread=0.08):
     """Depth (h, w) metres with small holes (0) filled from their neighbours where those agree."""

@@ -6,14 +6,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from .floor import fit_floor_ransac, floor_from_gravity
-from ..core.geodesic import roots
+from ..core.geodesic import min_labels, roots
 from .graph import SurfaceGraph, fill_holes, inner
 from .detect import CORE_DEPTH, body_axes, find_parts, label_limbs
 
 WORK_WIDTH = 160            # pixels per row the scene is analysed at (160x120)
 NEAR, FAR_RANGE = 0.4, 4.6  # metres: where a Kinect v1 sees people
 FLOOR_MARGIN = 0.05         # m above the floor plane: still floor
-FLOOR_EVERY = 30            # frames between floor fits (none found: every frame)
+FLOOR_EVERY = 30            # frames between floor fits
+FLOOR_RETRY = 5             # ... while none is found (a close, upper-body view may never show one)
 GRAPH_NODES = 2600          # a blob larger than this is analysed on every other pixel
 MIN_BLOB = 0.03             # m^2 of surface: smaller components are noise or fragments
 FRAGMENT_MIN = 0.0015       # m^2: a fragment at least this big may be a hand or a forearm
@@ -55,6 +56,7 @@ class Blob:
     parts: object = None        # detect.Parts: its limbs, once the blob is taken for a person
     headed: bool = False        # a head was found (or the torso leaves the picture at the top)
     group: int = 0              # blobs split from one connected group (people touching) share it
+    geodesic: tuple = None      # (distances, predecessors) from the core, when the split has them
 
     @property
     def cut_at_side(self):
@@ -85,20 +87,7 @@ def label_components(mask, points, max_step):
         e = both & close
         edges_a.append(idx[sl_a][e])
         edges_b.append(idx[sl_b][e])
-    a = np.concatenate(edges_a)
-    b = np.concatenate(edges_b)
-    lab = np.arange(len(nodes))
-    while True:
-        la, lb = lab[a], lab[b]
-        diff = la != lb
-        if not diff.any():
-            break
-        np.minimum.at(lab, np.maximum(la[diff], lb[diff]), np.minimum(la[diff], lb[diff]))
-        while True:
-            nxt = lab[lab]
-            if np.array_equal(nxt, lab):
-                break
-            lab = nxt
+    lab = min_labels(len(nodes), np.concatenate(edges_a), np.concatenate(edges_b))
     _, comp = np.unique(lab, return_inverse=True)
     out = np.full(mask.shape, -1, np.int64)
     out.ravel()[nodes] = comp
@@ -181,7 +170,7 @@ class Scene:
 
     def people(self, view, gravity=None):
         """Blobs of person shape, nearest first (their parts are found when asked: find_parts)."""
-        if self.floor is None or self.frames % FLOOR_EVERY == 0:
+        if self.frames % (FLOOR_RETRY if self.floor is None else FLOOR_EVERY) == 0:
             self._update_floor(view, gravity)
         self.frames += 1
         fg = self.foreground(view)
@@ -224,20 +213,24 @@ class Scene:
             cen = 0.5 * (lo[small] + hi[small])
             reach = FRAGMENT_GAP + 0.15
             near = ((cen[:, None] > lo[big][None] - reach) & (cen[:, None] < hi[big][None] + reach)).all(-1)
-            of = lambda c: sorted_pts[bounds[c]:bounds[c + 1]]      # noqa: E731
+            of = lambda c: sorted_pts[bounds[c]:bounds[c + 1]].astype(np.float64)      # noqa: E731
             big_pts = {}
             for s, close in zip(small, near):
                 if not close.any():
                     continue
                 sp = of(s)
                 sp = sp[::max(1, len(sp) // FRAGMENT_SAMPLES)]
+                # the gap between bounding boxes: no point pair of the two is nearer
+                box_gap = np.linalg.norm(np.maximum(0.0, np.maximum(lo[s] - hi[big], lo[big] - hi[s])), axis=1)
                 best, gap = None, FRAGMENT_GAP
-                for b in big[close]:
+                for b in big[close & (box_gap < FRAGMENT_GAP)]:
                     bp = big_pts.get(b)
                     if bp is None:
                         bp = of(b)
-                        bp = big_pts[b] = bp[::max(1, len(bp) // FRAGMENT_BLOB_SAMPLES)]
-                    dmin = float(np.sqrt(((sp[:, None, :] - bp[None]) ** 2).sum(-1).min()))
+                        bp = bp[::max(1, len(bp) // FRAGMENT_BLOB_SAMPLES)]
+                        bp = big_pts[b] = (bp, np.einsum("ij,ij->i", bp, bp))
+                    d2 = np.einsum("ij,ij->i", sp, sp)[:, None] + bp[1][None] - 2.0 * (sp @ bp[0].T)
+                    dmin = float(np.sqrt(max(d2.min(), 0.0)))
                     if dmin < gap:
                         best, gap = int(b), dmin
                 if best is not None:
@@ -288,7 +281,15 @@ class Scene:
         g = SurfaceGraph(pts, sub, max_link(z, focal), bridge=FRAGMENT_GAP)
         h, w = sub.shape
         border = (g.ys == 0) | (g.ys == h - 1) | (g.xs == 0) | (g.xs == w - 1)
-        g.inner = inner(sub, pts, max_link(z, focal), focal, CORE_DEPTH)[g.ys, g.xs]
+        if g.n:
+            # the core is eroded within the blob's box and a pixel around it (the same result
+            # as over the whole picture, whose border is no edge either)
+            y0, x0 = max(int(g.ys.min()) - 1, 0), max(int(g.xs.min()) - 1, 0)
+            box = (slice(y0, int(g.ys.max()) + 2), slice(x0, int(g.xs.max()) + 2))
+            g.inner = inner(sub[box], pts[box], max_link(z[box], focal), focal,
+                            CORE_DEPTH)[g.ys - y0, g.xs - x0]
+        else:
+            g.inner = np.zeros(0, bool)
         return g, border, step
 
     def _split(self, view, mask):
@@ -309,7 +310,7 @@ class Scene:
         cores = [np.flatnonzero(lab == t) for t in torsos]
         if len(cores) == 1:
             return [self._blob(view, mask, g, border, step, cores[0])]
-        _, pred = g.dijkstra(np.concatenate(cores))
+        dist, pred = g.dijkstra(np.concatenate(cores))
         owner = np.full(g.n, -1)
         for k, c in enumerate(cores):
             owner[c] = k
@@ -326,7 +327,12 @@ class Scene:
             if step > 1:
                 m = _spread(m, step) & mask
             g2, index = g.subgraph(nodes)
-            out.append(self._blob(view, m, g2, border[nodes], step, index[c]))
+            blob = self._blob(view, m, g2, border[nodes], step, index[c])
+            # a node's shortest path to the nearest core runs through nodes of that core's
+            # owner only: on the blob's own graph the distances from its core are the same
+            p = pred[nodes]
+            blob.geodesic = (dist[nodes], np.where(p >= 0, index[np.maximum(p, 0)], -1))
+            out.append(blob)
         return out
 
     def _torsos(self, g, lab, torsos, area):
@@ -376,7 +382,8 @@ class Scene:
             return blob.parts
         g = blob.graph
         up, lat = body_axes(self.up())
-        parts = blob.parts = label_limbs(find_parts(g, blob.border, blob.core), g.points, up, lat)
+        parts = blob.parts = label_limbs(find_parts(g, blob.border, blob.core, blob.geodesic),
+                                         g.points, up, lat)
         head = next((limb for limb in parts.limbs if limb.kind == "head"), None)
         if head is not None:
             hgt = self.height(np.array([head.curve[-1]] + [l.curve[-1] for l in parts.limbs

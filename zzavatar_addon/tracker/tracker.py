@@ -16,6 +16,8 @@ MAX_USERS = 6
 MATCH_DISTANCE = 0.45       # m between a user's last torso centre and a person's, to be the same
 NEW_USER_APART = 0.35      # m between a new person's torso and every user's at least
 MIN_LIMBS_TO_START = 2      # a new person needs a head, or two hands or feet, beside the torso
+REFUSED_RETRY = 3           # frames before a person refused as a new user is looked at again ...
+REFUSED_NEAR = 0.1          # m: ... while their torso stays this near where it was refused
 
 
 class Tracker:
@@ -34,12 +36,14 @@ class Tracker:
         self.users = {}
         self.status = "no user"
         self._keep = None
+        self._refused = []          # (torso centre, scene frame, headed) of recent refusals
 
     def reset(self):
         """Forget every user, the floor and the background."""
         self.users = {}
         self.scene.reset()
         self.status = "no user"
+        self._refused = []
 
     def process(self, depth, unit, timestamp=0.0, gravity=None):
         """Track one frame; returns a PoseSample per user seen in it, nearest first."""
@@ -53,11 +57,12 @@ class Tracker:
         up, lat = body_axes(self.scene.up())
         matched = self._match(blobs)
         shared = _shared_points(matched)
+        followed = {blob.group for blob, user in matched if user is not None}
         samples = []
         for blob, user in matched:
             q = shared.get(id(user)) if user else None
             if user is None:
-                user = self._new_user(blob, up, lat, timestamp)
+                user = self._new_user(blob, up, lat, timestamp, touching=blob.group in followed)
                 if user is None:
                     continue
             if q is None:
@@ -107,7 +112,8 @@ class Tracker:
             pairs.append((b, owner.get(bi)))
         return pairs
 
-    def _new_user(self, blob, up, lat, timestamp):
+    def _new_user(self, blob, up, lat, timestamp, touching=False):
+        """A new user from a blob, else None (touching: the blob was split from a user's)."""
         if len(self.users) >= self.max_users:
             return None
         # a torso found beside a user already followed is part of them (a split of two people
@@ -115,6 +121,22 @@ class Tracker:
         for other in self.users.values():
             if np.linalg.norm(other.x[F["TORSO"]] - blob.centre) < NEW_USER_APART:
                 return None
+        # the body parts of a blob just refused (a wall's corner, a person half in the picture)
+        # are not looked for again on every frame: they cost as much as tracking a user. One
+        # touching a user is (its split from them changes as their fit settles).
+        frame = self.scene.frames
+        self._refused = [r for r in self._refused if frame - r[1] < REFUSED_RETRY]
+        for centre, _, headed in self._refused:
+            if not touching and np.linalg.norm(centre - blob.centre) < REFUSED_NEAR:
+                blob.headed = headed
+                return None
+        user = self._start(blob, up, lat, timestamp)
+        if user is None:
+            self._refused.append((blob.centre, frame, blob.headed))
+        return user
+
+    def _start(self, blob, up, lat, timestamp):
+        """A new user from a blob whose body parts make a person, else None."""
         self.scene.find_parts(blob)
         if not blob.headed:
             return None
