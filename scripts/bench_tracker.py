@@ -54,6 +54,7 @@ START, END = "<!-- tracker:start -->", "<!-- tracker:end -->"
 SEQUENCES = ("walk", "wave", "jacks", "jumps", "upper", "two", "three", "leave")
 COLD = 5                  # frames a real frame is fed from a cold start
 SPEED_FRAMES = 40         # frames timed per real frame after the cold start
+LEARNT = 70               # frames after which a still room is background (scene.learn: 60)
 CHECKED = ("HEAD", "SHOULDER_LEFT", "SHOULDER_RIGHT", "ELBOW_LEFT", "ELBOW_RIGHT", "HAND_LEFT",
            "HAND_RIGHT")
 
@@ -85,10 +86,19 @@ def bench_real(path):
         if out and first is None:
             first = k
     t = time.perf_counter()
-    for k in range(SPEED_FRAMES):
-        tr.process(frame, unit, (COLD + k) / 30)
+    for k in range(COLD, COLD + SPEED_FRAMES):
+        tr.process(frame, unit, k / 30)
     fps = SPEED_FRAMES / (time.perf_counter() - t)
-    res = {"first": first, "users": len(out), "fps": fps, "unit": unit}
+    # the same frame on: once the background learner has taken the still room (a real room's
+    # walls and furniture, in the PCL cloud), only the people are left to analyse
+    for k in range(COLD + SPEED_FRAMES, LEARNT):
+        tr.process(frame, unit, k / 30)
+    t = time.perf_counter()
+    for k in range(LEARNT, LEARNT + SPEED_FRAMES):
+        later = tr.process(frame, unit, k / 30)
+    fps_learnt = SPEED_FRAMES / (time.perf_counter() - t)
+    res = {"first": first, "users": len(out), "users later": len(later), "fps": fps,
+           "fps learnt": fps_learnt, "unit": unit}
     if out:
         s = out[0]
         res["check"] = check(s, person_points(to_metres(depth, unit), default_camera()),
@@ -162,11 +172,14 @@ def render(real, synth, ui, note):
     lines = ["## Depth tracker (issue 12)", "", note, "", "### Real Kinect v1 frames (cold start, fed the frame "
              f"{COLD} times)", "",
              "| frame | unit | first skeleton | users | head | shoulders L/R | elbows L/R | hands L/R | "
-             "shoulder width, upper arms, forearms (m) | legs not tracked | check | fps (320x240) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "shoulder width, upper arms, forearms (m) | legs not tracked | check | fps (320x240), "
+             f"frames {COLD}-{COLD + SPEED_FRAMES} | fps once the still room is learnt (frames {LEARNT}-"
+             f"{LEARNT + SPEED_FRAMES}) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in real:
         if not r["users"]:
-            lines.append(f"| {name} | {r['unit']} | none | 0 | | | | | | | FAIL | {r['fps']:.0f} |")
+            lines.append(f"| {name} | {r['unit']} | none | 0 | | | | | | | FAIL | {r['fps']:.0f} | "
+                         f"{r['fps learnt']:.0f} |")
             continue
         c, st = r["check"], r["states"]
 
@@ -180,10 +193,15 @@ def render(real, synth, ui, note):
         lines.append(f"| {name} | {r['unit']} | frame {r['first']} | {r['users']} | {cell('HEAD')} | "
                      f"{cell('SHOULDER_LEFT', 'SHOULDER_RIGHT')} | {cell('ELBOW_LEFT', 'ELBOW_RIGHT')} | "
                      f"{cell('HAND_LEFT', 'HAND_RIGHT')} | {lengths} | {'yes' if r['legs not tracked'] else 'NO'} | "
-                     f"{'pass' if ok else 'FAIL'} | {r['fps']:.0f} |")
+                     f"{'pass' if ok else 'FAIL'} | {r['fps']:.0f} | {r['fps learnt']:.0f}"
+                     + ("" if r["users later"] == r["users"] else f" (**{r['users later']} users then**)") + " |")
     lines += ["", "Distances are from each joint to the nearest point of the person (limits: hands 8 cm, "
               "shoulders and elbows 12 cm, head 14 cm); the joint's state follows in brackets (2 tracked, "
-              "1 inferred, 0 not tracked); a joint out of the picture must be reported not tracked.", "",
+              "1 inferred, 0 not tracked); a joint out of the picture must be reported not tracked. "
+              f"The check and the users are those of frame {COLD - 1} of the cold start. Frames per second first while "
+              "everything in view is analysed, then once the background learner (pixels still for 60 "
+              "frames, 2 s, away from every person) has taken the room: the six Skeltrack frames show "
+              "only the person, the PCL cloud shows the room too.", "",
               "### Synthetic sequences (cold start, 320x240)", "",
               "| sequence | what | frames | distance (m) | MPJPE 15 OpenNI (mm) | MPJPE 25 (mm) | tracked | "
               "first skeleton | user ids | fps |", "|---|---|---|---|---|---|---|---|---|---|"]
@@ -231,7 +249,7 @@ def main(argv=None):
             real.append((name, r))
             ok = r["users"] and all(v[0] for v in r["check"].values()) and r["legs not tracked"]
             print(f"real {name}: first {r['first']} users {r['users']} {'pass' if ok else 'FAIL'} "
-                  f"{r['fps']:.0f} fps", flush=True)
+                  f"{r['fps']:.0f} fps, {r['fps learnt']:.0f} once the room is learnt", flush=True)
     for name in SEQUENCES:
         if name not in only:
             continue
