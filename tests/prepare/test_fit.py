@@ -38,7 +38,7 @@ def test_humanoid_stripped_turned_rescaled_moved(move):
 def test_creature_stripped_turned_rescaled_moved(move):
     """The forward-leaning creature with a tail (2.9 m long, 1.9 m tall): up from its two feet, the
     tail an end on the symmetry plane, the spine from the hips to the neck, the raised ankles, with the
-    humanoid's limits (measured: at most 3.9% of the height, the waist; mean 1.6%)."""
+    humanoid's limits (measured: at most 3.8% of the height, the waist; mean 1.5%)."""
     mesh, truth = stripped("creature", move)
     fit = fit_mesh(mesh)
     height = fit.frame.height
@@ -111,7 +111,7 @@ MAKEHUMAN_JOINTS = {"SHOULDER_LEFT": "joint-l-shoulder", "ELBOW_LEFT": "joint-l-
 
 def test_makehuman_limbs_near_its_own_joint_markers():
     """The base mesh's helper cubes mark MakeHuman's joints: the limbs found lie within 4% of the
-    height of them (measured: at most 2.3%, mean 1.2%)."""
+    height of them (measured: at most 2.3%, mean 1.3%)."""
     base, fit = _fitted("makehuman_base.obj")
     for joint, group in MAKEHUMAN_JOINTS.items():
         cube = base.vertices[np.unique(base.triangles[base.tri_groups == base.group_names.index(group)])].mean(0)

@@ -25,6 +25,7 @@ BELLY = 0.55            # height share where the geodesic distances start
 FOOT_REACH = 0.2        # feet end below this share of the height
 HAND_SIDE = 0.03        # a hand's end lies at least this far off the symmetry plane (share of height)
 HEAD_SIDE = 0.1         # the head's end lies this close to the symmetry plane (share of height)
+OFF_PLANE = 1e-4        # rays along the symmetry plane are cast this share of the height beside it
 ACROSS = 0.03           # share of a slice's area across the symmetry plane: the leg has met the other
 LIMB = 0.8              # a limb end reaching this share of the five's median counts as a limb
 HEAD_TOP = 0.85         # the head's end is above this share of the height
@@ -233,8 +234,9 @@ def _thumb(points, field, wrist_d, wrist, tip, side):
 def _leg(j, side, points, area, field, tip, h, step, notes, surface=None):
     sl = Slices(points, area, field, step, 0.9 * h, side=-1.0 if side == "LEFT" else 1.0)
     # the leg ends where its slices reach the other leg, across the symmetry plane
-    over = np.flatnonzero(sl.across[int(0.3 * h / step):] > ACROSS)
-    last = int(0.3 * h / step) + (int(over[0]) - 1 if len(over) else len(sl.across) - 1)
+    first = int(0.3 * h / step)
+    over = np.flatnonzero(sl.across[first:] > ACROSS)
+    last = first + int(over[0]) - 1 if len(over) else len(sl.across) - 1
     top = sl.centre[last]
     r = sl.radius[last]
     ankle_d, knee_d, ankle, knee = _leg_bends(sl, last, h, step)
@@ -247,8 +249,9 @@ def _leg(j, side, points, area, field, tip, h, step, notes, surface=None):
 
 def _hip(sl, knee_d, last, h, surface):
     """The hip on the thigh's axis (its slices' centres from the knee to the crotch) one thigh radius
-    above the crotch, the trunk's lowest point between the legs on the symmetry plane; None when
-    there is no surface or no such point."""
+    beyond the crotch, the trunk's lowest point between the legs on the symmetry plane, both taken
+    along the thigh (as it would be stood on), or the thigh's axis at the crotch when no trunk lies
+    beyond it; None when there is no surface or too few slices."""
     first = int(knee_d / sl.step)
     ok = np.flatnonzero(~sl.empty[first:last + 1]) + first
     if surface is None or len(ok) < 3:
@@ -256,15 +259,22 @@ def _hip(sl, knee_d, last, h, surface):
     c = sl.centre[ok]
     mean = c.mean(0)
     axis = np.linalg.svd(c - mean)[2][0]
-    if abs(axis[1]) < 0.3:
+    axis = axis if axis @ (c[-1] - c[0]) > 0 else -axis
+    up = np.array([0.0, axis[1], axis[2]])
+    if np.linalg.norm(up) < 0.5:
         return None
-    above = np.array([0.0, sl.centre[last, 1] + 0.1 * h, sl.centre[last, 2]])
-    t = surface.hits(above, np.array([0.0, -1.0, 0.0]))
+    up /= np.linalg.norm(up)
+    # (just off the plane: a symmetric mesh has edges on it, which a ray along it meets twice or not at all)
+    above = np.array([OFF_PLANE * h, sl.centre[last, 1], sl.centre[last, 2]]) + 0.1 * h * up
+    t = surface.hits(above, -up)
     t = t[t > 0]
-    if not len(t) or not 0.05 * h < t[0] < 0.25 * h:
-        return None
-    y = above[1] - t[0] + float(np.median(sl.radius[ok]))
-    return mean + axis * (y - mean[1]) / axis[1]
+    if len(t) % 2 == 0 or not 0.0 < t[0] < 0.3 * h:
+        # no trunk above the crotch (legs joining the body's far end): the thigh's axis at the crotch
+        return mean + ((sl.centre[last] - mean) @ axis) * axis
+    crotch = above - t[0] * up
+    crotch[0] = 0.0
+    s = (float(np.median(sl.radius[ok])) - (mean - crotch) @ up) / (axis @ up)
+    return mean + s * axis
 
 
 def _off_the_foot(sl, last, h, step):
@@ -399,9 +409,9 @@ def _mid_across(points, at, axis, h, surface=None):
         return np.array([0.0, at[1], _mid_depth(points, at[1], h, surface)])
     across = np.array([0.0, -axis[2], axis[1]])
     if surface is not None:
-        mid = surface.inside_stretch(at, across)
+        mid = surface.inside_stretch(at + [OFF_PLANE * h, 0.0, 0.0], across)
         if mid is not None:
-            return mid
+            return mid * [0.0, 1.0, 1.0]
     return at
 
 
