@@ -76,34 +76,6 @@ def weld(vertices, tolerance):
     return inverse, int(inverse.max()) + 1 if len(inverse) else 0
 
 
-def components(n, a, b):
-    """Connected component label (n,) of nodes linked by edges a-b (labels are the smallest node):
-    each round every node and its label's node take the smallest label next to them, then labels
-    jump to their labels' labels until they settle."""
-    src = np.concatenate([a, b])
-    dst = np.concatenate([b, a])
-    order = np.argsort(src, kind="stable")
-    src, dst = src[order], dst[order]
-    if len(src) == 0:
-        return np.arange(n)
-    starts = np.flatnonzero(np.r_[True, src[1:] != src[:-1]])
-    nodes = src[starts]
-    label = np.arange(n)
-    while True:
-        low = np.minimum(np.minimum.reduceat(label[dst], starts), label[nodes])
-        new = label.copy()
-        new[nodes] = low
-        np.minimum.at(new, label[nodes], low)
-        while True:
-            jumped = new[new]
-            if np.array_equal(jumped, new):
-                break
-            new = jumped
-        if np.array_equal(new, label):
-            return label
-        label = new
-
-
 def triangle_areas(vertices, triangles):
     """Area of every triangle."""
     p = vertices[triangles]

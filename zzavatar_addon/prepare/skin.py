@@ -5,8 +5,9 @@ from collections import Counter
 import numpy as np
 
 from ..core.errors import ZZError
+from ..core.geodesic import min_labels
 from .graph import SurfaceGraph
-from .mesh import components, edges_of, subdivided, triangle_areas, unique_pairs, weld
+from .mesh import edges_of, subdivided, triangle_areas, unique_pairs, weld
 
 MAX_NODES = 40_000          # larger skins are clustered into about this many graph nodes
 FINE = 250                  # graph edges are cut to under a 250th of the mesh's size
@@ -41,7 +42,7 @@ def find_skin(mesh, max_nodes=MAX_NODES):
     tris = welded[mesh.triangles]
     good = (tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2]) & (tris[:, 0] != tris[:, 2])
     edges = edges_of(tris[good])
-    label = components(count, edges[:, 0], edges[:, 1])
+    label = min_labels(count, edges[:, 0], edges[:, 1])
     area = triangle_areas(v, mesh.triangles)
     tri_label = label[tris[:, 0]]
     part_area = np.bincount(tri_label[good], area[good], minlength=count)
