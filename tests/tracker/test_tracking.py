@@ -137,3 +137,56 @@ def test_a_room_with_five_people_and_a_sofa():
     assert errs[2] < 0.09, errs                          # the median person
     assert [round(float(s.positions[1, 2]), 1) for s in out] == sorted(
         round(float(s.positions[1, 2]), 1) for s in out)  # nearest first
+
+
+def _capsule_points(x, names, rng, n=60, r=0.03):
+    """Points around the segments between consecutive joints `names` of fitted joints x."""
+    from zzavatar_addon.tracker.body import F
+    out = []
+    for a, b in zip(names, names[1:]):
+        t = rng.random((n, 1))
+        out.append(x[F[a]] + t * (x[F[b]] - x[F[a]]) + rng.normal(0, r, (n, 3)))
+    return np.concatenate(out)
+
+
+def test_a_hand_joined_to_another_users_blob_goes_to_the_user_it_fits():
+    """A hand held in front of another person, its arm hidden behind them, is joined to that
+    person's blob only: users whose blobs' boxes meet share their points by their bodies."""
+    from types import SimpleNamespace
+    from zzavatar_addon.tracker.body import F, BodyShape
+    from zzavatar_addon.tracker.tracker import _shared_points
+    from zzavatar_addon.tracker.user import User
+    rng = np.random.default_rng(0)
+    up = np.array([0.0, 1.0, 0.0])
+
+    def user(uid, x_off, reach):
+        x = BodyShape(0.9).rest + np.array([x_off, -1.4, 2.8])
+        for side in ("LEFT", "RIGHT"):                  # arms down
+            sh = x[F[f"SHOULDER_{side}"]]
+            for k, j in enumerate(("ELBOW", "WRIST", "INDEX")):
+                x[F[f"{j}_{side}"]] = sh + np.array([0.0, -(0.27, 0.5, 0.6)[k], 0.0])
+        if reach:                                         # the arm toward the other reaches across in front
+            sh = x[F["SHOULDER_LEFT"]]
+            x[F["ELBOW_LEFT"]] = sh + np.array([-0.05, -0.22, -0.12])
+            x[F["WRIST_LEFT"]] = sh + np.array([-0.3, -0.25, -0.3])
+            x[F["INDEX_LEFT"]] = sh + np.array([-0.38, -0.25, -0.33])
+        return User(uid, x, np.ones(len(F), bool), 0.9, up, 0.0)
+
+    a, b = user(1, -0.25, False), user(2, 0.25, True)      # shoulder to shoulder
+    assert b.x[F["SHOULDER_LEFT"], 0] < b.x[F["SHOULDER_RIGHT"], 0]   # its left arm faces a
+    torso = ("WAIST", "ROOT", "TORSO", "NECK")
+    hand = _capsule_points(b.x, ("WRIST_LEFT", "INDEX_LEFT"), rng, n=40, r=0.015)
+    a_pts = np.concatenate([_capsule_points(a.x, torso, rng, r=0.06),
+                            _capsule_points(a.x, ("TORSO", "SHOULDER_RIGHT"), rng), hand])
+    b_pts = np.concatenate([_capsule_points(b.x, torso, rng, r=0.06),
+                            _capsule_points(b.x, ("SHOULDER_LEFT", "ELBOW_LEFT"), rng)])
+
+    def blob(points, group):
+        return SimpleNamespace(group=group, graph=SimpleNamespace(points=points))
+
+    out = _shared_points([(blob(a_pts, 0), a), (blob(b_pts, 1), b)])
+    near_hand = lambda q: int((np.linalg.norm(q[:, None] - hand[None], axis=-1).min(1) < 1e-9).sum())  # noqa: E731
+    assert near_hand(out[id(b)]) == len(hand) and near_hand(out[id(a)]) == 0
+    # blobs whose boxes stay apart keep their own points
+    b_far = b_pts + np.array([1.5, 0.0, 0.0])
+    assert _shared_points([(blob(a_pts, 0), a), (blob(b_far, 1), b)]) == {}

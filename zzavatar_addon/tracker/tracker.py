@@ -16,6 +16,7 @@ MAX_USERS = 6
 MATCH_DISTANCE = 0.45       # m between a user's last torso centre and a person's, to be the same
 NEW_USER_APART = 0.35      # m between a new person's torso and every user's at least
 MIN_LIMBS_TO_START = 2      # a new person needs a head, or two hands or feet, beside the torso
+POOL_GAP = 0.05            # m between two users' boxes for their points to be shared out together
 REFUSED_RETRY = 3           # frames before a person refused as a new user is looked at again ...
 REFUSED_NEAR = 0.1          # m: ... while their torso stays this near where it was refused
 
@@ -154,12 +155,22 @@ class Tracker:
 
 
 def _shared_points(matched):
-    """For users whose blobs were split from one group (people touching), the group's points
-    shared out by the users' predicted bodies: each point to the nearest capsule surface."""
+    """For users whose blobs were split from one group (people touching) or whose boxes meet,
+    their points shared out by the users' predicted bodies: each point to the nearest capsule
+    surface. (A hand held in front of another person, its arm hidden behind them, is joined to
+    that person's surface only: only the bodies tell whose it is.)"""
+    followed = [(b, u) for b, u in matched if u is not None]
+    label = [b.group for b, _ in followed]
+    boxes = [(b.graph.points.min(0), b.graph.points.max(0)) for b, _ in followed]
+    for i in range(len(followed)):
+        for j in range(i):
+            gap = np.maximum(0.0, np.maximum(boxes[i][0] - boxes[j][1], boxes[j][0] - boxes[i][1]))
+            if label[i] != label[j] and np.linalg.norm(gap) < POOL_GAP:
+                old_label = label[i]
+                label = [label[j] if l == old_label else l for l in label]
     groups = {}
-    for blob, user in matched:
-        if user is not None:
-            groups.setdefault(blob.group, []).append((blob, user))
+    for (blob, user), lab in zip(followed, label):
+        groups.setdefault(lab, []).append((blob, user))
     out = {}
     for members in groups.values():
         if len(members) < 2:
