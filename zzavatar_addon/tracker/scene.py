@@ -220,10 +220,8 @@ class Scene:
                     continue
                 sp = of(s)
                 sp = sp[::max(1, len(sp) // FRAGMENT_SAMPLES)]
-                # the gap between bounding boxes: no point pair of the two is nearer
-                box_gap = np.linalg.norm(np.maximum(0.0, np.maximum(lo[s] - hi[big], lo[big] - hi[s])), axis=1)
                 best, gap = None, FRAGMENT_GAP
-                for b in big[close & (box_gap < FRAGMENT_GAP)]:
+                for b in big[close & (box_gap(lo[s], hi[s], lo[big], hi[big]) < FRAGMENT_GAP)]:
                     bp = big_pts.get(b)
                     if bp is None:
                         bp = of(b)
@@ -413,6 +411,12 @@ class Scene:
         learn = (self._count >= stable_frames) & ~m
         upd = learn & (z > self.background)
         self.background[upd] = z[upd]
+
+
+def box_gap(lo_a, hi_a, lo_b, hi_b):
+    """The distance between axis-aligned boxes (0 where they meet): no point pair of the two is
+    nearer. Boxes broadcast: (3,) against (B, 3) gives (B,)."""
+    return np.linalg.norm(np.maximum(0.0, np.maximum(lo_a - hi_b, lo_b - hi_a)), axis=-1)
 
 
 def _spread(mask, r):

@@ -9,7 +9,7 @@ from .detect import body_axes, estimate_scale
 from .fit import FitParams
 from .freespace import FreeSpace
 from .frames import to_metres
-from .scene import Scene
+from .scene import Scene, box_gap
 from .user import LOST_FRAMES, User, found_parts
 
 MAX_USERS = 6
@@ -164,8 +164,7 @@ def _shared_points(matched):
     boxes = [(b.graph.points.min(0), b.graph.points.max(0)) for b, _ in followed]
     for i in range(len(followed)):
         for j in range(i):
-            gap = np.maximum(0.0, np.maximum(boxes[i][0] - boxes[j][1], boxes[j][0] - boxes[i][1]))
-            if label[i] != label[j] and np.linalg.norm(gap) < POOL_GAP:
+            if label[i] != label[j] and box_gap(*boxes[i], *boxes[j]) < POOL_GAP:
                 old_label = label[i]
                 label = [label[j] if l == old_label else l for l in label]
     groups = {}
