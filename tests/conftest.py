@@ -34,6 +34,15 @@ def shared_file(*parts):
     return path
 
 
+def process_gone(pid):
+    """Whether a process has ended (and was reaped: no zombie left)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
 class StepClock:
     """A clock the test sets by hand (sources and sessions take any clock)."""
 

@@ -80,6 +80,23 @@ def _evaluated(obj):
     return co.reshape(-1, 3)
 
 
+def _moved_by_the_take(armature, mesh, bones, weights):
+    """Drive the avatar by the sample take to mid-wave, check every vertex is where its bones take
+    it (the linear blend of their transforms by its weights), and return how far each moved."""
+    rest = _evaluated(mesh)
+    bake_take(armature, TAKE, scene=bpy.context.scene, name="wave")
+    bpy.context.scene.frame_set(MID_WAVE)
+    posed = _evaluated(mesh)
+    expect = np.zeros_like(rest)
+    for k, name in enumerate(bones):
+        assert (weights[:, k] > 0).any(), f"bone {name} moves no vertex"
+        m = np.array(armature.pose.bones[name].matrix) @ np.linalg.inv(np.array(armature.data.bones[name].matrix_local))
+        expect += weights[:, k:k + 1] * (rest @ m[:3, :3].T + m[:3, 3])
+    expect /= weights.sum(1, keepdims=True)
+    assert np.abs(posed - expect).max() < 1e-3
+    return np.linalg.norm(posed - rest, axis=1)
+
+
 def test_stripped_humanoid_prepared_reimported_and_driven(tmp_path):
     src = stripped_humanoid(tmp_path / "in", rotation((1, 0, 0), 90) @ rotation((0, 0, 1), 30), 100.0, (3, 4, 5))
     status, text = _prepare(str(src), "-o", str(tmp_path / "out"))
@@ -109,19 +126,7 @@ def test_stripped_humanoid_prepared_reimported_and_driven(tmp_path):
     weights = read_weights(mesh, bones)
     assert (weights.sum(1) > 0).all(), "a vertex has no weight"
     # driven by the sample take mid-wave: each bone's own vertices move as the bone does
-    rest = _evaluated(mesh)
-    bake_take(armature, TAKE, scene=bpy.context.scene, name="wave")
-    bpy.context.scene.frame_set(MID_WAVE)
-    posed = _evaluated(mesh)
-    # every vertex where its bones take it (linear blend of their transforms by its weights)
-    expect = np.zeros_like(rest)
-    for k, name in enumerate(bones):
-        assert (weights[:, k] > 0).any(), f"bone {name} moves no vertex"
-        m = np.array(armature.pose.bones[name].matrix) @ np.linalg.inv(np.array(armature.data.bones[name].matrix_local))
-        expect += weights[:, k:k + 1] * (rest @ m[:3, :3].T + m[:3, 3])
-    expect /= weights.sum(1, keepdims=True)
-    assert np.abs(posed - expect).max() < 1e-3
-    moved = np.linalg.norm(posed - rest, axis=1)
+    moved = _moved_by_the_take(armature, mesh, bones, weights)
     hand = np.flatnonzero(weights[:, bones.index("HAND_RIGHT")] > 0.5)
     assert moved[hand].min() > 0.1, "the waving hand's vertices did not move"
 
@@ -147,19 +152,9 @@ def test_stripped_creature_prepared_reimported_and_driven(tmp_path):
     assert b["ANKLE_LEFT"].tail_local.z > 0.12              # raised, above the foot
     weights = read_weights(mesh, bones)
     assert (weights.sum(1) > 0).all(), "a vertex has no weight"
-    rest = _evaluated(mesh)
-    bake_take(armature, TAKE, scene=bpy.context.scene, name="wave")
-    bpy.context.scene.frame_set(MID_WAVE)
-    posed = _evaluated(mesh)
-    expect = np.zeros_like(rest)
-    for k, name in enumerate(bones):
-        assert (weights[:, k] > 0).any(), f"bone {name} moves no vertex"
-        m = np.array(armature.pose.bones[name].matrix) @ np.linalg.inv(np.array(armature.data.bones[name].matrix_local))
-        expect += weights[:, k:k + 1] * (rest @ m[:3, :3].T + m[:3, 3])
-    expect /= weights.sum(1, keepdims=True)
-    assert np.abs(posed - expect).max() < 1e-3
+    moved = _moved_by_the_take(armature, mesh, bones, weights)
     hand = np.flatnonzero(weights[:, bones.index("HAND_RIGHT")] > 0.5)
-    assert np.linalg.norm(posed - rest, axis=1)[hand].min() > 0.02, "the waving hand's vertices did not move"
+    assert moved[hand].min() > 0.02, "the waving hand's vertices did not move"
 
 
 def test_makehuman_prepared_with_helpers_left_out(tmp_path):

@@ -17,21 +17,27 @@ from .shapes import MOVES, sphere, spider, stripped
 PAIRS = [(j, j.replace("LEFT", "RIGHT")) for j in JOINTS if j.endswith("_LEFT")]
 
 
-@pytest.mark.parametrize("move", MOVES, ids=[m[0] for m in MOVES])
-def test_humanoid_stripped_turned_rescaled_moved(move):
-    mesh, truth = stripped("humanoid", move)
+def _fitted_within_limits(name, move):
+    """The sample's stripped mesh moved and fitted: every joint within 4% of the height of the
+    true one, 2% on average, left and right named from the facing found, not swapped."""
+    mesh, truth = stripped(name, move)
     fit = fit_mesh(mesh)
-    height = fit.frame.height
-    error = np.linalg.norm(fit.joints - truth, axis=1) / height
+    error = np.linalg.norm(fit.joints - truth, axis=1) / fit.frame.height
     worst = JOINTS[int(np.argmax(error))]
     assert error.max() < 0.04, f"{worst} is {error.max():.3f} of the height from the true joint"
     assert error.mean() < 0.02
-    for left, right in PAIRS:     # left and right named from the facing found, not swapped
+    for left, right in PAIRS:
         found = fit.position(left) - fit.position(right)
         true = truth[INDEX[left]] - truth[INDEX[right]]
         assert found @ true > 0, left
+    return fit
+
+
+@pytest.mark.parametrize("move", MOVES, ids=[m[0] for m in MOVES])
+def test_humanoid_stripped_turned_rescaled_moved(move):
+    fit = _fitted_within_limits("humanoid", move)
     scale = np.linalg.norm(np.asarray(move[1]) * move[2], axis=0)[0]
-    assert height == pytest.approx(1.961 * scale, rel=0.01)
+    assert fit.frame.height == pytest.approx(1.961 * scale, rel=0.01)
 
 
 @pytest.mark.parametrize("move", MOVES, ids=[m[0] for m in MOVES])
@@ -39,18 +45,8 @@ def test_creature_stripped_turned_rescaled_moved(move):
     """The forward-leaning creature with a tail (2.9 m long, 1.9 m tall): up from its two feet, the
     tail an end on the symmetry plane, the spine from the hips to the neck, the raised ankles, with the
     humanoid's limits (measured: at most 3.8% of the height, the waist; mean 1.5%)."""
-    mesh, truth = stripped("creature", move)
-    fit = fit_mesh(mesh)
-    height = fit.frame.height
-    error = np.linalg.norm(fit.joints - truth, axis=1) / height
-    worst = JOINTS[int(np.argmax(error))]
-    assert error.max() < 0.04, f"{worst} is {error.max():.3f} of the height from the true joint"
-    assert error.mean() < 0.02
+    fit = _fitted_within_limits("creature", move)
     assert any("balanced on two feet" in note for note in fit.notes)     # not along its long axis
-    for left, right in PAIRS:
-        found = fit.position(left) - fit.position(right)
-        true = truth[INDEX[left]] - truth[INDEX[right]]
-        assert found @ true > 0, left
     assert fit.frame.unit_name == {1.0: "metres", 100.0: "centimetres", 0.3: "metres", 39.37: "inches",
                                    1000.0: "millimetres"}[move[2]]
 

@@ -16,7 +16,7 @@ from zzavatar_addon.sources.vmc import DEFAULT_HOST, DEFAULT_PORT, VmcSource, pa
 from zzavatar_addon.vmc.bones import BONE_INDEX
 from zzavatar_addon.vmc.frames import VmcFrame, to_sample, unity_point, unity_quaternion, unity_to_blender
 
-from ..conftest import shared_file
+from ..conftest import process_gone, shared_file
 from .vmc_stream import BvhStream, send, wait_for
 
 S45 = np.sqrt(0.5)
@@ -252,27 +252,17 @@ def test_a_flood_the_system_drops_is_counted():
         assert "dropped by the system" in source.status
 
 
-def _gone(pid):
-    """Whether a process has ended (and was reaped)."""
-    import os
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    return False
-
-
 def test_the_receiver_runs_in_a_child_process_ended_on_stop():
     stream = BvhStream(shared_file("bvh", "cmu_12_01_walk.bvh"), slice(0, 10))
     with VmcSource(port=0, max_rate=None, queue_size=16) as source:
-        assert source.in_process == "" and source.pid is not None and not _gone(source.pid)
+        assert source.in_process == "" and source.pid is not None and not process_gone(source.pid)
         send(stream, source.port)
         assert len(wait_for(source, 10)) == 10
         _until(lambda: source.parser.packets == 10 * 4)        # 2 bundles, OK, T a frame (T after the frame)
         assert source.parser.frames == 10 and source.parser.accepted == 40
         assert "(" not in source.status       # no fallback told
         pid = source.pid
-    assert _gone(pid) and socket_is_free(source.port)
+    assert process_gone(pid) and socket_is_free(source.port)
 
 
 def test_frames_over_the_rate_are_coalesced_keeping_the_newest():

@@ -15,6 +15,7 @@ from zzavatar_addon.tracker.process import TrackerProcess
 from zzavatar_addon.tracker.tracker import Tracker
 from zzavatar_addon.tracker.worker import TrackerWorker
 
+from ..conftest import process_gone
 from .helpers import arms_down, rest_pose_frame
 
 WORKERS = [TrackerWorker, TrackerProcess]
@@ -75,7 +76,7 @@ def test_a_process_tracks_outside_this_process_and_ends_with_stop(raw):
     assert tracker.given == [] and pid not in (None, os.getpid()) and not worker.in_process
     assert len(samples) == 1 and samples[0].timestamp == 1.0 and worker.users == [1]
     assert samples[0].positions[3, 1] > samples[0].positions[0, 1]      # head above the spine base
-    assert not worker.running and _gone(pid)
+    assert not worker.running and process_gone(pid)
 
 
 @pytest.mark.parametrize("kind", WORKERS, ids=lambda k: k.__name__)
@@ -135,7 +136,7 @@ def test_a_process_that_dies_is_replaced(raw):
         assert worker.restarts == 1 and worker.pid != first and "exit code -9" in worker.last_error
     finally:
         worker.stop()
-    assert _gone(first) and _gone(worker.pid)
+    assert process_gone(first) and process_gone(worker.pid)
 
 
 def test_without_a_python_to_start_it_tracks_in_a_thread(raw, monkeypatch):
@@ -148,15 +149,6 @@ def test_without_a_python_to_start_it_tracks_in_a_thread(raw, monkeypatch):
     finally:
         worker.stop()
     assert "could not start" in worker.in_process and [s.timestamp for s in worker.drain()] == [1.0]
-
-
-def _gone(pid):
-    """Whether the process has ended (and was reaped: no zombie left)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return True
-    return False
 
 
 def test_a_process_works_for_the_package_installed_as_an_extension(tmp_path, raw):
