@@ -18,49 +18,89 @@ FS_B = np.repeat(CAP_B, len(_T))
 FS_T = np.tile(_T, len(CAP_A))
 
 
-def closest_on_capsules(q, x, qq=None):
-    """Per point: parameter t (N, C) of the closest point on every capsule axis, and the
-    distances (N, C) to those axes (by matrix products: no (N, C, 3) temporaries).
-    qq: the points' squared norms (N,), when the caller has them."""
+def closest_on_capsules(q, x, qq=None, work=None):
+    """Per point: parameter t (C, N) of the closest point on every capsule axis, and the
+    distances (C, N) to those axes (by matrix products: no (C, N, 3) temporaries; capsules
+    first, so that each capsule's row is one contiguous run for numpy's loops).
+    qq: the points' squared norms (N,), when the caller has them; work: a (4 C, N) array to
+    compute in (the results are views of it), so that a fit's iterations allocate nothing."""
+    c = len(CAP_A)
+    if work is None:
+        work = np.empty((4 * c, len(q)))
     a = x[CAP_A]
     ab = x[CAP_B] - a
-    ab2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)
-    qab = q @ ab.T - np.einsum("ij,ij->i", a, ab)          # (q - a) . ab
-    t = np.clip(qab / ab2, 0.0, 1.0)
+    ab2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)[:, None]
+    prod = np.matmul(np.concatenate([ab, a]), q.T, out=work[:2 * c])   # (ab . q, a . q)
+    qab = prod[:c]
+    qab -= np.einsum("ij,ij->i", a, ab)[:, None]            # (q - a) . ab
+    t = np.divide(qab, ab2, out=work[2 * c:3 * c])
+    np.clip(t, 0.0, 1.0, out=t)
     if qq is None:
         qq = np.einsum("ij,ij->i", q, q)
-    qa2 = qq[:, None] - 2.0 * (q @ a.T) + np.einsum("ij,ij->i", a, a)
-    d2 = qa2 - t * (2.0 * qab - t * ab2)
-    return t, np.sqrt(np.maximum(d2, 0.0))
+    # |q - a|^2 - t (2 (q - a) . ab - t |ab|^2), in place
+    d2 = prod[c:]
+    d2 *= -2.0
+    d2 += qq
+    d2 += np.einsum("ij,ij->i", a, a)[:, None]
+    u = np.multiply(t, ab2, out=work[3 * c:])
+    u -= qab
+    u -= qab
+    u *= t
+    d2 += u
+    np.maximum(d2, 0.0, out=d2)
+    return t, np.sqrt(d2, out=d2)
 
 
-_ONE_HOT = np.eye(len(CAP_A))
 _EYE3 = np.eye(3)
 _DIAG = np.arange(N_FIT * 3) * (N_FIT * 3 + 1)          # flat indices of a (63, 63) diagonal
 # the free-space rows' Jacobian (S*3, 63) at unit weight: fixed, as the samples sit at fixed t
 _FS_J = np.zeros((len(FS_T), 3, N_FIT, 3))
 _FS_J[np.arange(len(FS_T)), :, FS_A] += (1 - FS_T)[:, None, None] * _EYE3
 _FS_J[np.arange(len(FS_T)), :, FS_B] += FS_T[:, None, None] * _EYE3
+# n n^T has six distinct entries; _SYM[r][s] is the one at (r, s)
+_I6, _J6 = np.array([0, 0, 0, 1, 1, 2]), np.array([0, 1, 2, 1, 2, 2])
+_SYM = ((0, 1, 2), (1, 3, 4), (2, 4, 5))
 
 
-def _data_normal(k, t, nrm, w, d):
+def _scatter():
+    """Where each capsule's sums (see _data_normal) go in the flat (63 * 63 + 63) normal
+    equations: (source column, destination) pairs, for one np.bincount."""
+    src, dst = [], []
+    n = N_FIT * 3
+    for c, (a, b) in enumerate(zip(CAP_A.tolist(), CAP_B.tolist())):
+        for blk, i, j in ((0, a, a), (1, a, b), (1, b, a), (2, b, b)):
+            for r in range(3):
+                for s in range(3):
+                    src.append((blk * 6 + _SYM[r][s]) * len(CAP_A) + c)
+                    dst.append((3 * i + r) * n + 3 * j + s)
+        for blk, i in ((0, a), (1, b)):
+            for r in range(3):
+                src.append((18 + blk * 3 + r) * len(CAP_A) + c)
+                dst.append(n * n + 3 * i + r)
+    return np.array(src), np.array(dst)
+
+
+_SRC, _DST = _scatter()
+
+
+def _data_normal(k, t, nrm, w, d, rows, one_hot):
     """The data rows' share of the normal equations (J^T J, J^T r), summed per capsule: a
-    point's row holds -w (1 - t) n at the capsule's first joint and -w t n at its second."""
-    m = _ONE_HOT[k]                                         # (N, C) which capsule
-    o = (nrm[:, :, None] * nrm[:, None, :]).reshape(-1, 9) * (w * w)[:, None]
-    per = m.T @ np.concatenate([o * ((1 - t) ** 2)[:, None], o * ((1 - t) * t)[:, None],
-                                o * (t * t)[:, None], nrm * (-(w * w) * d * (1 - t))[:, None],
-                                nrm * (-(w * w) * d * t)[:, None]], 1)
-    aa, ab, bb = (per[:, 9 * i:9 * i + 9].reshape(-1, 3, 3) for i in range(3))
-    H = np.zeros((N_FIT, N_FIT, 3, 3))
-    np.add.at(H, (CAP_A, CAP_A), aa)
-    np.add.at(H, (CAP_A, CAP_B), ab)
-    np.add.at(H, (CAP_B, CAP_A), np.swapaxes(ab, 1, 2))
-    np.add.at(H, (CAP_B, CAP_B), bb)
-    g = np.zeros((N_FIT, 3))
-    np.add.at(g, CAP_A, per[:, 27:30])
-    np.add.at(g, CAP_B, per[:, 30:33])
-    return H.transpose(0, 2, 1, 3).reshape(N_FIT * 3, N_FIT * 3), g.ravel()
+    point's row holds -w (1 - t) n at the capsule's first joint and -w t n at its second
+    (nrm: the normals as (3, N); rows (24, N) and one_hot (N, C) zeros: work arrays)."""
+    n = len(k)
+    ww = w * w
+    o = nrm[_I6] * nrm[_J6]                                 # (6, N): n n^T's distinct entries
+    o *= ww
+    s = 1.0 - t
+    np.multiply(np.stack([s * s, s * t, t * t])[:, None], o[None], out=rows[:18].reshape(3, 6, n))
+    np.multiply((np.stack([s, t]) * (-ww * d))[:, None], nrm[None], out=rows[18:].reshape(2, 3, n))
+    ar = np.arange(n)
+    one_hot[ar, k] = 1.0
+    per = rows @ one_hot                                    # (24, C) sums per capsule
+    one_hot[ar, k] = 0.0
+    m = N_FIT * 3
+    out = np.bincount(_DST, weights=per.ravel()[_SRC], minlength=m * m + m)
+    return out[:m * m].reshape(m, m), out[m * m:]
 
 
 class FitParams:
@@ -91,6 +131,8 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
     n = len(q)
     ar = np.arange(n)
     qq = np.einsum("ij,ij->i", q, q)
+    qt = np.ascontiguousarray(q.T)
+    work, rows, one_hot = np.empty((4 * len(CAP_A), n)), np.empty((24, n)), np.zeros((n, len(CAP_A)))
     lengths = shape.lengths
     radii = shape.radii
     lw = 1.0 / (np.array([params.length_sigma, params.rigid_sigma, params.soft_sigma])[PAIR_KIND]
@@ -111,19 +153,23 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
     for it in range(iters):
         rows_J, rows_r = [], []
         # data term: every point to its nearest capsule surface (robust Cauchy weights)
-        t, dist = closest_on_capsules(q, x, qq)
-        sd = dist - radii[None]
-        k = np.argmin(np.abs(sd), 1)
-        d = sd[ar, k]
+        t, sd = closest_on_capsules(q, x, qq, work)
+        sd -= radii[:, None]
+        k = np.argmin(np.abs(sd), 0)
+        d = sd[k, ar]
         inl = np.abs(d) < params.data_outlier
-        tt = t[ar, k]
-        xa = x[CAP_A[k]]
-        cc = xa + tt[:, None] * (x[CAP_B[k]] - xa)
-        nrm = q - cc
-        nrm /= np.maximum(np.sqrt(np.einsum("ij,ij->i", nrm, nrm)), 1e-9)[:, None]
+        tt = t[k, ar]
+        xt = np.ascontiguousarray(x.T)
+        xa = xt.take(CAP_A[k], 1)
+        nrm = xt.take(CAP_B[k], 1)
+        nrm -= xa
+        nrm *= tt
+        nrm += xa
+        np.subtract(qt, nrm, out=nrm)                       # q - its closest axis point (3, N)
+        nrm /= np.maximum(np.sqrt(np.einsum("ij,ij->j", nrm, nrm)), 1e-9)
         wr = 1.0 / np.sqrt(1.0 + (d / params.data_sigma) ** 2)
         wr = np.where(inl, wr, 0.0) / params.data_sigma
-        H_data, g_data = _data_normal(k, tt, nrm, wr, d)
+        H_data, g_data = _data_normal(k, tt, nrm, wr, d, rows, one_hot)
         # pair distances (bones and rigid blocks)
         v = x[PAIR_B] - x[PAIR_A]
         ln = np.sqrt(np.einsum("ij,ij->i", v, v))
@@ -196,10 +242,10 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
             step *= 0.15 / mx
         x = x + step
     # final association for support and quality
-    t, dist = closest_on_capsules(q, x, qq)
-    sd = dist - radii[None]
-    k = np.argmin(np.abs(sd), 1)
-    d = sd[ar, k]
+    _, sd = closest_on_capsules(q, x, qq, work)
+    sd -= radii[:, None]
+    k = np.argmin(np.abs(sd), 0)
+    d = sd[k, ar]
     inl = np.abs(d) < 0.05
     support = np.bincount(k[inl], minlength=len(CAP_A))
     stats["inlier_share"] = float(inl.mean()) if n else 0.0

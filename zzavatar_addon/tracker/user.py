@@ -24,6 +24,7 @@ PART_SIGMA = {"head": 0.05, "hand": 0.05, "elbow": 0.09, "shoulder": 0.1, "foot"
 SUPPORTED = 4               # points within 5 cm of a capsule for its joints to count as seen
 HOLD_SECONDS = 0.5          # an unseen joint seen this recently is reported inferred
 LOST_FRAMES = 15            # frames without a matching person before a user is dropped
+SURFACE_BLOCK = 256         # points measured at once (small temporaries stay in the cache)
 MARGIN = 2                  # pixels: a joint this near the image border is not in the picture
 
 _KIND = {"HEAD": "head", "INDEX": "hand", "WRIST": "hand", "ELBOW": "elbow", "SHOULDER": "shoulder",
@@ -124,8 +125,13 @@ class User:
 
     def surface_distance(self, q):
         """Distance (N,) of points to the predicted body's nearest capsule surface."""
-        _, dist = closest_on_capsules(q, self.predicted())
-        return np.min(np.abs(dist - self.shape.radii[None]), 1)
+        x, r = self.predicted(), self.shape.radii[:, None]
+        out = np.empty(len(q))
+        for s in range(0, len(q), SURFACE_BLOCK):
+            _, dist = closest_on_capsules(q[s:s + SURFACE_BLOCK], x)
+            dist -= r
+            np.min(np.abs(dist, out=dist), 0, out=out[s:s + SURFACE_BLOCK])
+        return out
 
     def targets(self, blob, up, lat, scene):
         """Soft targets from the body parts found in this frame: (indices, positions, sigmas),
