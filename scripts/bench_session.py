@@ -60,15 +60,19 @@ def _file_source(kind, path):
     return runtime.make_source(settings)
 
 
-def _kinect_source(depth_frames, track_in="process"):
-    """The Kinect v1 source as the session makes it (USB driver thread, depth tracker in its own process,
-    or in a thread), the emulator streaming depth_frames (a person rendered by evaluation.synthetic) in
-    place of a device."""
+def _kinect_source(depth_frames, track_in="process", device_in="process"):
+    """The Kinect v1 source as the session makes it (the USB driver in a process of its own, or in a
+    thread of Blender's; the depth tracker in its own process, or in a thread), the emulator streaming
+    depth_frames (a person rendered by evaluation.synthetic) in place of a device."""
     from zzavatar_addon.kinect.emulator import ArrayFrames, EmulatedBackend, EmulatedKinect
+    from zzavatar_addon.kinect.process import KinectProcess
     from zzavatar_addon.kinect.source import KinectSource
     from zzavatar_addon.sources.kinect import KinectPoseSource
     from zzavatar_addon.tracker.tracker import Tracker
-    backend = EmulatedBackend(EmulatedKinect(ArrayFrames(depth_frames)))
+    frames = ArrayFrames(depth_frames)
+    if device_in == "process":
+        return KinectPoseSource(KinectProcess(emulate=True, frames=frames), tracker=Tracker(), track_in=track_in)
+    backend = EmulatedBackend(EmulatedKinect(frames))
     return KinectPoseSource(KinectSource(backend=backend), tracker=Tracker(), track_in=track_in), backend
 
 
@@ -142,10 +146,12 @@ def per_source(data, seconds, rounds):
                lambda: _file_source("CSV", data / "kinect_v2" / "labanotation_joints.csv")),
               ("BVH (cmu_01_01.bvh, 120 fps: 2 samples a tick)",
                lambda: _file_source("BVH", data / "bvh" / "cmu_01_01.bvh")),
-              ("Kinect v1 (emulated device, person rendered waving), tracker in its own process (the default)",
-               lambda: _kinect_source(depth, "process")),
-              ("Kinect v1 (emulated device, person rendered waving), tracker in a thread",
-               lambda: _kinect_source(depth, "thread"))]
+              ("Kinect v1 (emulated device, person rendered waving), device and tracker each in a process "
+               "of its own (the default)", lambda: _kinect_source(depth, "process", "process")),
+              ("Kinect v1, as above, the device read in a thread of Blender's process",
+               lambda: _kinect_source(depth, "process", "thread")),
+              ("Kinect v1, as above, device and tracker in threads of Blender's process",
+               lambda: _kinect_source(depth, "thread", "thread"))]
     runs = [[ui_ticks(make, seconds) for _, make in makers] for _ in range(rounds)]
     rows = []
     for k, (label, make) in enumerate(makers):

@@ -78,3 +78,21 @@ def test_colour_is_decoded_only_while_somebody_looks_at_it():
         assert _until(source, lambda: source.kinect.video_undecoded > skipped + 2, timeout=10)  # looked away
     finally:
         source.stop()
+
+
+def test_the_device_is_read_in_a_process_of_its_own():
+    import os
+    import threading
+
+    from zzavatar_addon.kinect.process import KinectProcess
+    before = set(threading.enumerate())
+    source = KinectPoseSource(emulate=True)
+    source.start()
+    try:
+        assert _until(source, lambda: source.frame is not None and source.frame.depth is not None)
+        assert isinstance(source.kinect, KinectProcess) and source.kinect.pid not in (None, os.getpid())
+        names = {t.name for t in set(threading.enumerate()) - before}
+        assert names == {"zzavatar-kinect-courier"}, names
+        assert source.status.startswith("streaming") and "thread" not in source.status
+    finally:
+        source.stop()

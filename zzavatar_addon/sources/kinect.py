@@ -1,6 +1,7 @@
 """A Kinect v1 as a pose source: depth and colour from the USB driver, skeletons from the tracker.
 
-Device I/O runs in the driver's own thread (kinect/source.py) and tracking in a process of
+Device I/O runs in a process of its own (kinect/process.py; or the driver's own thread,
+kinect/source.py) and tracking in a process of
 its own (tracker/process.py; or a thread, tracker/worker.py): `refresh()`, on the UI thread,
 only drains the driver's queue, hands the newest depth frame to the tracker and takes the
 skeletons it finished, one stream of PoseSamples per person (user ids from 1, the nearest person first). Without a
@@ -22,10 +23,25 @@ NEAR_GREY, FAR_GREY = 500.0, 4500.0   # mm shown white and black in the depth ba
 COLOR_IDLE = 1.0             # s without a look at the colour image before it is no longer decoded
 
 
+def _device(emulate, device_in):
+    """The KinectSource for a device (or the emulator), read in a child process or a thread."""
+    if device_in == "process":
+        from ..kinect.process import KinectProcess
+        return KinectProcess(emulate=emulate)
+    from ..kinect.source import KinectSource
+    backend = None
+    if emulate:
+        from ..kinect.emulator import EmulatedBackend, EmulatedKinect
+        backend = EmulatedBackend(EmulatedKinect())
+    return KinectSource(backend=backend)
+
+
 class KinectPoseSource(PoseSource):
     """Wraps a KinectSource; its tracker (tracker.Tracker) runs in a TrackerProcess (track_in
     "process", the default: its Python work then does not hold the interpreter lock the UI
-    thread needs) or a TrackerWorker thread ("thread").
+    thread needs) or a TrackerWorker thread ("thread"). Without a `kinect` given, the device
+    (or the emulator, `emulate`) is read in a process of its own too (device_in "process",
+    kinect/process.py) or in a thread ("thread").
 
     input_step: depth pixels taken per row and column (2: 640x480 -> 320x240, what the
     tracker is measured at)."""
@@ -33,15 +49,10 @@ class KinectPoseSource(PoseSource):
     kind = "kinect_v1"
 
     def __init__(self, kinect=None, tracker=None, emulate=False, clock=time.monotonic, stale_after=0.5,
-                 input_step=2, track_in="process"):
+                 input_step=2, track_in="process", device_in="process"):
         super().__init__(clock, stale_after)
         if kinect is None:
-            from ..kinect.source import KinectSource
-            backend = None
-            if emulate:
-                from ..kinect.emulator import EmulatedBackend, EmulatedKinect
-                backend = EmulatedBackend(EmulatedKinect())
-            kinect = KinectSource(backend=backend)
+            kinect = _device(emulate, device_in)
         self.kinect = kinect
         self.tracker = tracker
         workers = {"process": TrackerProcess, "thread": TrackerWorker}
@@ -56,15 +67,18 @@ class KinectPoseSource(PoseSource):
 
     @property
     def status(self):
-        state = self.kinect.status
+        k = self.kinect
+        state = k.status
         if state != "streaming":
-            return state
+            return f"{state} ({k.last_error})" if state == "lost" and k.last_error else state
+        where = getattr(k, "in_process", "")
+        where = f" ({where})" if where else ""
         if self.worker is None:
-            return "streaming depth and colour (no skeleton tracker)"
+            return "streaming depth and colour (no skeleton tracker)" + where
         w = self.worker
         users = len(w.users)
         text = f"streaming, {users} user{'s' if users != 1 else ''}" if users else "streaming, no user"
-        return text + (f" (last bad frame: {w.last_error})" if w.last_error else "")
+        return text + (f" (last bad frame: {w.last_error})" if w.last_error else "") + where
 
     @status.setter
     def status(self, value):  # PoseSource.__init__ sets it; the device's state wins
