@@ -124,7 +124,10 @@ def ui_ticks(make_source, seconds, count_calls=False):
             out["graph"].append(t2 - t1)
 
     try:
+        p0, u0, t0 = time.process_time(), time.thread_time(), time.monotonic()
         _timer_loop(seconds, tick)
+        p1, u1, t1 = time.process_time(), time.thread_time(), time.monotonic()
+        out["others"] = ((p1 - p0) - (u1 - u0)) / (t1 - t0)     # a core's share the other threads here took
         out["dropped"], out["delivered"] = source.stats.dropped, source.stats.delivered
     finally:
         runtime.stop(context)
@@ -378,18 +381,19 @@ def _ms(xs, q=50):
 
 def _tick_rows(rows):
     lines = ["| source | ticks | UI-thread work median (ms) | p95 (ms) | p95 of each round (ms) | its CPU time p95 (ms) "
-             "| depsgraph median (ms) | work / depsgraph (medians) | numpy calls per tick | p95 goal (2 ms) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "| Blender's other threads (% of a core) | depsgraph median (ms) | work / depsgraph (medians) "
+             "| numpy calls per tick | p95 goal (2 ms) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         w, c, g = np.array(r["work"]), np.array(r["cpu"]), np.array(r["graph"])
         if not len(w):
-            lines.append(f"| {r['label']} | 0 of {r['ticks']} applied both avatars | | | | | | | | not measured |")
+            lines.append(f"| {r['label']} | 0 of {r['ticks']} applied both avatars | | | | | | | | | not measured |")
             continue
         calls = "n/a" if r["calls"] is None else f"{r['calls']:.0f}"
         p95 = _ms(w, 95)
         rounds = ", ".join(f"{p:.2f}" for p in r["p95s"])
         lines.append(f"| {r['label']} | {len(w)} of {r['ticks']} | {_ms(w):.3f} | **{p95:.3f}** | {rounds} | {_ms(c, 95):.3f} | "
-                     f"{_ms(g):.3f} | {np.median(w) / np.median(g):.2f} | {calls} | "
+                     f"{100 * r['others']:.1f} | {_ms(g):.3f} | {np.median(w) / np.median(g):.2f} | {calls} | "
                      f"{'met' if p95 <= GOAL_P95_MS else f'NOT met ({p95 / GOAL_P95_MS:.1f} times)'} |")
     return lines
 
@@ -428,11 +432,12 @@ def render(rows, lat, bake, bvh_name, seconds, rounds):
         *_tick_rows(rows),
         "",
         f"Goal (issue 11): at most {GOAL_P95_MS:.0f} ms at the 95th percentile for every source. The file sources' "
-        f"worst p95 here: {worst:.3f} ms. The Kinect v1 source's other threads run in this process (the USB "
-        f"driver, and the emulator standing in for the device); the depth tracker runs in a process of its own by "
-        f"default (`tracker/process.py`), or in a thread of this one (the second Kinect row): what the other "
-        f"threads hold of the GIL shows as wall time above the UI thread's own CPU time, and the tracker's process "
-        f"takes one of the two cores.",
+        f"worst p95 here: {worst:.3f} ms. By default the Kinect v1's USB driver (and the emulator standing in for "
+        f"the device) runs in a process of its own (`kinect/process.py`), and so does the depth tracker "
+        f"(`tracker/process.py`): Blender's process keeps only their two courier threads. The second Kinect row "
+        f"reads the device in a thread of Blender's process, the third tracks there too: what such threads hold "
+        f"of the GIL shows as wall time above the UI thread's own CPU time (their CPU in the column beside it), "
+        f"and the tracker's process takes one of the two cores.",
         "",
         "### Latency",
         "",

@@ -1,6 +1,7 @@
 """The tracker process's main loop (started by tracker/process.py): frames in on stdin,
 skeletons out on stdout, each frame's errors sent back rather than ending the process."""
 
+import os
 import pickle
 import sys
 import time
@@ -10,11 +11,15 @@ import numpy as np
 from ..core.child import read_message, write_message
 from .worker import track_one
 
+NICE = 10       # the tracker would take a whole core: Blender's UI thread goes first
+
 
 def main():
     inp, out = sys.stdin.buffer, sys.stdout.buffer
     sys.stdout = sys.stderr          # a stray print must not corrupt the replies
     tracker, unit = pickle.loads(read_message(inp))
+    if hasattr(os, "nice"):
+        os.nice(NICE)
     _reply(out, "ready", None)
     while True:
         try:
