@@ -64,15 +64,18 @@ def _kinect_source(depth_frames, track_in="process", device_in="process"):
     """The Kinect v1 source as the session makes it (the USB driver in a process of its own, or in a
     thread of Blender's; the depth tracker in its own process, or in a thread), the emulator streaming
     depth_frames (a person rendered by evaluation.synthetic) in place of a device."""
-    from zzavatar_addon.kinect.emulator import ArrayFrames, EmulatedBackend, EmulatedKinect
+    from functools import partial
+
+    from zzavatar_addon.kinect.emulator import ArrayFrames, emulated_backend
     from zzavatar_addon.kinect.process import KinectProcess
     from zzavatar_addon.kinect.source import KinectSource
     from zzavatar_addon.sources.kinect import KinectPoseSource
     from zzavatar_addon.tracker.tracker import Tracker
     frames = ArrayFrames(depth_frames)
     if device_in == "process":
-        return KinectPoseSource(KinectProcess(emulate=True, frames=frames), tracker=Tracker(), track_in=track_in)
-    backend = EmulatedBackend(EmulatedKinect(frames))
+        kinect = KinectProcess(backend=partial(emulated_backend, frames))
+        return KinectPoseSource(kinect, tracker=Tracker(), track_in=track_in)
+    backend = emulated_backend(frames)
     return KinectPoseSource(KinectSource(backend=backend), tracker=Tracker(), track_in=track_in), backend
 
 

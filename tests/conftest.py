@@ -43,6 +43,24 @@ def process_gone(pid):
     return False
 
 
+@pytest.fixture
+def as_extension(tmp_path):
+    """import_module for the add-on installed as an extension: the package is then
+    bl_ext.user_default.zzavatar (a name a child process's Python does not have)."""
+    import importlib
+    import sys
+    root = tmp_path / "bl_ext" / "user_default"
+    root.mkdir(parents=True)
+    (tmp_path / "bl_ext" / "__init__.py").write_text("")
+    (root / "__init__.py").write_text("")
+    (root / "zzavatar").symlink_to(REPO / "zzavatar_addon", target_is_directory=True)
+    sys.path.insert(0, str(tmp_path))
+    yield lambda name: importlib.import_module(f"bl_ext.user_default.zzavatar.{name}")
+    sys.path.remove(str(tmp_path))
+    for name in [m for m in sys.modules if m == "bl_ext" or m.startswith("bl_ext.")]:
+        del sys.modules[name]
+
+
 class StepClock:
     """A clock the test sets by hand (sources and sessions take any clock)."""
 

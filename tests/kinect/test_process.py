@@ -7,12 +7,13 @@ import signal
 import sys
 import threading
 import time
+from functools import partial
 
 import numpy as np
 import pytest
 
 from zzavatar_addon.core.errors import ZZError
-from zzavatar_addon.kinect.emulator import ArrayFrames
+from zzavatar_addon.kinect.emulator import ArrayFrames, emulated_backend
 from zzavatar_addon.kinect.process import KinectProcess
 from zzavatar_addon.kinect.source import KinectSource
 
@@ -41,7 +42,7 @@ def _until(kinect, test, timeout=10.0):
 def test_the_emulated_devices_frames_arrive_intact_from_another_process():
     sent = _frames()
     before = set(threading.enumerate())
-    kinect = KinectProcess(emulate=True, frames=ArrayFrames(sent))
+    kinect = KinectProcess(backend=partial(emulated_backend, ArrayFrames(sent)))
     kinect.decode_video = False
     kinect.start()
     seen = []
@@ -73,7 +74,7 @@ def test_the_emulated_devices_frames_arrive_intact_from_another_process():
 
 
 def test_colour_is_decoded_in_the_child_only_while_asked():
-    kinect = KinectProcess(emulate=True)
+    kinect = KinectProcess(backend=emulated_backend)
     kinect.decode_video = False
     kinect.start()
     try:
@@ -99,7 +100,7 @@ def test_no_device_gives_the_drivers_own_error():
 
 
 def test_a_child_that_dies_is_replaced():
-    kinect = KinectProcess(emulate=True, restart_after=0.2)
+    kinect = KinectProcess(backend=emulated_backend, restart_after=0.2)
     kinect.start()
     try:
         assert _until(kinect, lambda: kinect.frames_received >= 2)
@@ -118,7 +119,7 @@ def test_a_child_that_dies_is_replaced():
 
 def test_without_a_python_to_start_it_reads_the_device_in_a_thread(monkeypatch):
     monkeypatch.setattr(sys, "executable", "/nonexistent/python")
-    kinect = KinectProcess(emulate=True)
+    kinect = KinectProcess(backend=emulated_backend)
     kinect.start()
     try:
         assert "could not start" in kinect.in_process and kinect.pid is None
@@ -126,3 +127,14 @@ def test_without_a_python_to_start_it_reads_the_device_in_a_thread(monkeypatch):
     finally:
         kinect.stop()
     assert kinect.status == "stopped"
+
+
+def test_the_process_works_for_the_package_installed_as_an_extension(as_extension):
+    """The backend's maker is pickled by its name under bl_ext.user_default.zzavatar, which the
+    child's Python knows only through the package's own boot."""
+    kinect = as_extension("kinect.process").KinectProcess(backend=as_extension("kinect.emulator").emulated_backend)
+    kinect.start()
+    try:
+        assert kinect.in_process == "" and _until(kinect, lambda: kinect.latest.depth is not None)
+    finally:
+        kinect.stop()

@@ -5,12 +5,10 @@ import os
 import sys
 import threading
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from zzavatar_addon.tracker import process as tracker_process
 from zzavatar_addon.tracker.process import TrackerProcess
 from zzavatar_addon.tracker.tracker import Tracker
 from zzavatar_addon.tracker.worker import TrackerWorker
@@ -151,31 +149,19 @@ def test_without_a_python_to_start_it_tracks_in_a_thread(raw, monkeypatch):
     assert "could not start" in worker.in_process and [s.timestamp for s in worker.drain()] == [1.0]
 
 
-def test_a_process_works_for_the_package_installed_as_an_extension(tmp_path, raw):
+def test_a_process_works_for_the_package_installed_as_an_extension(as_extension, raw):
     """Installed, the package is bl_ext.user_default.zzavatar (packages the child's Python does not
     have): the child imports it under that name, and the skeletons come back."""
-    import importlib
-    root = tmp_path / "bl_ext" / "user_default"
-    root.mkdir(parents=True)
-    (tmp_path / "bl_ext" / "__init__.py").write_text("")
-    (root / "__init__.py").write_text("")
-    (root / "zzavatar").symlink_to(Path(tracker_process.__file__).resolve().parents[1], target_is_directory=True)
-    sys.path.insert(0, str(tmp_path))
+    installed = as_extension("tracker.process")
+    tracker = as_extension("tracker.tracker").Tracker()
+    assert as_extension("core.child").PACKAGE == "bl_ext.user_default.zzavatar"
+    worker = installed.TrackerProcess(tracker, "disparity")
+    worker.start()
     try:
-        installed = importlib.import_module("bl_ext.user_default.zzavatar.tracker.process")
-        tracker = importlib.import_module("bl_ext.user_default.zzavatar.tracker.tracker").Tracker()
-        assert importlib.import_module("bl_ext.user_default.zzavatar.core.child").PACKAGE == "bl_ext.user_default.zzavatar"
-        worker = installed.TrackerProcess(tracker, "disparity")
-        worker.start()
-        try:
-            worker.submit(raw, 1.0)
-            assert _wait(lambda: worker.tracked == 1), worker.last_error
-        finally:
-            worker.stop()
-        samples = worker.drain()
-        assert not worker.in_process and len(samples) == 1
-        assert type(samples[0]).__module__ == "bl_ext.user_default.zzavatar.motion.sample"
+        worker.submit(raw, 1.0)
+        assert _wait(lambda: worker.tracked == 1), worker.last_error
     finally:
-        sys.path.remove(str(tmp_path))
-        for name in [m for m in sys.modules if m == "bl_ext" or m.startswith("bl_ext.")]:
-            del sys.modules[name]
+        worker.stop()
+    samples = worker.drain()
+    assert not worker.in_process and len(samples) == 1
+    assert type(samples[0]).__module__ == "bl_ext.user_default.zzavatar.motion.sample"

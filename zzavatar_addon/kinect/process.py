@@ -19,18 +19,18 @@ RESTART_AFTER = 1.0      # s before a child that ended is started again
 class KinectProcess(KinectSource):
     """KinectSource whose device is opened and streamed in a child process.
 
-    emulate: the built-in emulator instead of a device, showing `frames` (an emulator frame
-    source, picklable: ArrayFrames, SyntheticScene...; None: the synthetic scene). Where no
+    backend: a picklable callable making the pyusb backend in the child (None: the system's
+    libusb), such as kinect.emulator.emulated_backend, with which a device is always
+    available (it stands in for one; start() still raises what opening it raises). Where no
     child can be started the device is read in a thread of this process as KinectSource does,
     and `in_process` says why ("" while a child runs). A child that ends is started again
     (counted in `restarts`); the status is "lost" meanwhile, with the reason in last_error."""
 
-    def __init__(self, serial=None, *, emulate=False, frames=None, restart_after=RESTART_AFTER, **options):
+    def __init__(self, serial=None, *, backend=None, restart_after=RESTART_AFTER, **options):
         self._decode = True
         self._child = None
         super().__init__(serial, **options)
-        self.emulate = emulate
-        self.frames = frames
+        self.make_backend = backend
         self.options = options
         self.restart_after = restart_after
         self.in_process = ""
@@ -61,14 +61,11 @@ class KinectProcess(KinectSource):
         return super().frames_dropped + self._told.get("lost", 0)
 
     def available(self):
-        if self.emulate:
-            return True
-        return super().available()
+        return self.make_backend is not None or super().available()
 
     def _backend(self):
-        if self.backend is None and self.emulate:
-            from .emulator import EmulatedBackend, EmulatedKinect
-            self.backend = EmulatedBackend(EmulatedKinect(self.frames))
+        if self.backend is None and self.make_backend is not None:
+            self.backend = self.make_backend()
         return super()._backend()
 
     def start(self):
@@ -111,7 +108,7 @@ class KinectProcess(KinectSource):
         cannot be opened, CHILD_ERRORS when the child itself fails."""
         child = children.spawn("kinect.serve")
         try:
-            children.send(child.stdin, {"serial": self.serial, "emulate": self.emulate, "frames": self.frames,
+            children.send(child.stdin, {"serial": self.serial, "backend": self.make_backend,
                                         "options": self.options, "decode_video": self._decode})
             kind, payload = children.receive(child.stdout)
         except BaseException:

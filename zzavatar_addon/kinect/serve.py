@@ -1,5 +1,5 @@
-"""The Kinect process's main loop (started by kinect/process.py): it opens the device (or the
-emulator) and streams its frames and state to Blender over stdout; "video" messages on stdin
+"""The Kinect process's main loop (started by kinect/process.py): it opens the device (through
+the backend Blender's side names, the emulator's for one) and streams its frames and state to Blender over stdout; "video" messages on stdin
 turn colour decoding on and off, and it ends when its stdin closes."""
 
 import pickle
@@ -54,11 +54,8 @@ def main():
 
 
 def _source(cfg):
-    backend = None
-    if cfg["emulate"]:
-        from .emulator import EmulatedBackend, EmulatedKinect
-        backend = EmulatedBackend(EmulatedKinect(cfg["frames"]))
-    source = KinectSource(cfg["serial"], backend=backend, **cfg["options"])
+    make = cfg["backend"]
+    source = KinectSource(cfg["serial"], backend=None if make is None else make(), **cfg["options"])
     source.decode_video = cfg["decode_video"]
     return source
 

@@ -25,15 +25,12 @@ COLOR_IDLE = 1.0             # s without a look at the colour image before it is
 
 def _device(emulate, device_in):
     """The KinectSource for a device (or the emulator), read in a child process or a thread."""
+    from ..kinect.emulator import emulated_backend
     if device_in == "process":
         from ..kinect.process import KinectProcess
-        return KinectProcess(emulate=emulate)
+        return KinectProcess(backend=emulated_backend if emulate else None)
     from ..kinect.source import KinectSource
-    backend = None
-    if emulate:
-        from ..kinect.emulator import EmulatedBackend, EmulatedKinect
-        backend = EmulatedBackend(EmulatedKinect())
-    return KinectSource(backend=backend)
+    return KinectSource(backend=emulated_backend() if emulate else None)
 
 
 class KinectPoseSource(PoseSource):

@@ -406,3 +406,9 @@ class EmulatedBackend(usb.backend.IBackend):
 
 
 __all__ = ["EmulatedBackend", "EmulatedKinect", "EmuClock", "shared_inits_path", "REG_INFO_FIELDS"]
+
+
+def emulated_backend(frames=None, **options):
+    """A backend with one emulated Kinect showing `frames` (an emulator frame source; None: the
+    synthetic scene); picklable as a reference, for the Kinect process (kinect/process.py)."""
+    return EmulatedBackend(EmulatedKinect(frames, **options))
