@@ -38,9 +38,15 @@ class Graph:
         """Geodesic distances (n,) and predecessors (n,) from source nodes (distance 0), or
         lowering given ones (dist, pred) by new sources; nodes beyond `limit` stay FAR.
         changed: a list that receives every node whose distance was lowered."""
-        starts, dst, weight = self._adjacency()
         d = [FAR] * self.n if dist is None else dist.tolist()
         p = [-1] * self.n if pred is None else pred.tolist()
+        self.relax(sources, d, p, limit, changed)
+        return np.array(d), np.array(p, np.int64)
+
+    def relax(self, sources, d, p, limit=FAR, changed=None):
+        """dijkstra on distances and predecessors held as Python lists, lowered in place (a
+        caller adding sources one after another converts no array on each call)."""
+        starts, dst, weight = self._adjacency()
         heap = []
         for s in np.atleast_1d(sources).tolist():
             d[s] = 0.0
@@ -62,7 +68,6 @@ class Graph:
                     d[v] = nd
                     p[v] = u
                     push(heap, (nd, v))
-        return np.array(d), np.array(p, np.int64)
 
     def path(self, pred, node):
         """Nodes from `node` back to its source along the predecessors."""

@@ -47,7 +47,8 @@ def find_parts(g, border, core, geodesic=None):
     """Limbs of one person's surface graph around its torso core (geodesic: the distances and
     predecessors from the core, when known)."""
     d_core, pred = g.dijkstra(core) if geodesic is None else geodesic
-    d, p = d_core.copy(), pred.copy()
+    d = d_core.copy()
+    d_list, p_list = d.tolist(), pred.tolist()          # lowered in place by each limb's path
     label = np.full(g.n, -1)
     tips, paths, owner = [], [], []
     for _ in range(MAX_LIMBS + 2):
@@ -66,7 +67,8 @@ def find_parts(g, border, core, geodesic=None):
             tips.append(e)
         paths.append(path)
         lowered = []
-        d, p = g.dijkstra(path, d, p, changed=lowered)
+        g.relax(path, d_list, p_list, changed=lowered)
+        d[lowered] = [d_list[i] for i in lowered]
         # a node the new sources brought nearer is nearest to this limb now
         label[lowered] = owner[-1]
         if len(tips) == MAX_LIMBS:

@@ -95,20 +95,24 @@ def fill_holes(z, passes=2, min_neighbours=5, max_spread=0.08):
     """Depth (h, w) metres with small holes (0) filled from their neighbours where those agree."""
     z = z.copy()
     h, w = z.shape
+    shifts = [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx]
     for _ in range(passes):
         pad = np.pad(z, 1)
-        nb = np.stack([pad[1 + dy:h + 1 + dy, 1 + dx:w + 1 + dx]
-                       for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dy or dx])
-        have = nb > 0
-        count = have.sum(0)
-        hole = (z <= 0) & (count >= min_neighbours)
-        if not hole.any():
+        have = pad > 0
+        count = np.zeros((h, w), np.int8)
+        for dy, dx in shifts:
+            count += have[1 + dy:h + 1 + dy, 1 + dx:w + 1 + dx]
+        ys, xs = np.nonzero((z <= 0) & (count >= min_neighbours))
+        if not len(ys):
             break
-        big = np.where(have, nb, -np.inf).max(0)
-        small = np.where(have, nb, np.inf).min(0)
-        mean = np.where(have, nb, 0).sum(0) / np.maximum(count, 1)
-        fill = hole & (big - small < max_spread)
-        z[fill] = mean[fill]
+        # only the holes' neighbours are looked at (most pixels have no hole beside them)
+        nb = np.stack([pad[ys + 1 + dy, xs + 1 + dx] for dy, dx in shifts])
+        ok = nb > 0
+        big = np.where(ok, nb, -np.inf).max(0)
+        small = np.where(ok, nb, np.inf).min(0)
+        mean = np.where(ok, nb, 0).sum(0) / count[ys, xs]
+        fill = big - small < max_spread
+        z[ys[fill], xs[fill]] = mean[fill]
     return z
 
 
