@@ -3,8 +3,8 @@ the emulator's, standing in for a device) holds none of the interpreter lock Ble
 thread needs. Same interface as KinectSource: frames come back over the child's stdout into
 the same queue, and refresh(), depth_mm() and the counters are KinectSource's."""
 
+import pickle
 import threading
-import time
 
 import numpy as np
 
@@ -12,7 +12,7 @@ from ..core import child as children
 from ..core.errors import ZZError
 from .source import KinectSource
 
-CHILD_ERRORS = (OSError, EOFError, ValueError, RuntimeError)
+CHILD_ERRORS = (OSError, EOFError, ValueError, RuntimeError, pickle.UnpicklingError)
 RESTART_AFTER = 1.0      # s before a child that ended is started again
 
 
