@@ -8,7 +8,7 @@ delivered, the tick's work (median, p95, max; budget 2 ms), and the latency from
 completing a frame arriving to its pose being applied (includes the wait for the next tick) and
 from the tick's drain to the apply. Also: the parser alone, datagrams per second on one core.
 
-    python scripts/bench_vmc.py [--seconds 3] [--rates 300,1000,3000,10000] [--no-write]
+    python scripts/bench_vmc.py [--seconds 3] [--rates 300,1000,3000,10000] [--modes 0,1,2,3] [--no-write]
 """
 
 import argparse
@@ -75,25 +75,53 @@ def parser_speed(frames, repeat=3):
     return best, len(flat) / max(1, p.frames)
 
 
-# (label, VmcSource options): the receiver as it was (a thread, every frame handed over), a thread
-# handing over at most 120 frames a second, and the default: a child process doing the same.
-MODES = (("thread, every frame", {"receive_in": "thread", "max_rate": None}),
-         ("thread, 120 frames/s", {"receive_in": "thread"}),
-         ("process, 120 frames/s", {"receive_in": "process"}))
+# (label, VmcSource options, session class): the receiver as it was (a thread, every frame handed
+# over), a thread handing over at most 120 frames a second, a child process doing the same with
+# every sample solved (as the session did), and the default: the child with the newest solved.
+MODES = (("thread, every frame", {"receive_in": "thread", "max_rate": None}, "every"),
+         ("thread, 120 frames/s", {"receive_in": "thread"}, "every"),
+         ("process, 120 frames/s, every sample solved", {"receive_in": "process"}, "every"),
+         ("process, 120 frames/s, newest solved", {"receive_in": "process"}, "newest"))
+
+
+def _session_class(solve):
+    """LiveSession, or one solving every sample of a tick (each stepped as a tick of its own, as it was)."""
+    from zzavatar_addon.session.live import LiveSession
+    if solve == "newest":
+        return LiveSession
+
+    class EverySampleSolved(LiveSession):
+        @staticmethod
+        def _step(group, samples):
+            for s in samples:
+                LiveSession._step(group, [s])
+
+    return EverySampleSolved
+
+
+def _run_delay():
+    """Seconds this thread has waited for a core so far (Linux's schedstat), or 0.0 where not told."""
+    try:
+        with open("/proc/thread-self/schedstat") as f:
+            return int(f.read().split()[1]) / 1e9
+    except (OSError, IndexError, ValueError):
+        return 0.0
 
 
 def run_rate(bpy, frames, rate, seconds, mode):
     from zzavatar_addon.blender.avatar import import_avatar
     from zzavatar_addon.blender.driver import AvatarDriver
     from zzavatar_addon.motion.pipeline import MotionPipeline
-    from zzavatar_addon.session.live import DrivenAvatar, LiveSession
+    from zzavatar_addon.session.live import DrivenAvatar
     from zzavatar_addon.sources.vmc import VmcSource
+    import os
+    load = os.getloadavg()[0]
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
     armature, _, _ = import_avatar(bpy.context, REPO / "sample_assets" / "humanoid" / "humanoid.obj")
     driver = AvatarDriver(armature)
-    label, options = mode
+    label, options, solve = mode
     source = VmcSource(port=0, **options)
-    session = LiveSession(source)
+    session = _session_class(solve)(source)
     latencies = []
 
     def apply(pose):
@@ -101,7 +129,8 @@ def run_rate(bpy, frames, rate, seconds, mode):
         if source.packet_arrival is not None:
             latencies.append(time.monotonic() - source.packet_arrival)
 
-    session.add_avatar(DrivenAvatar("humanoid", MotionPipeline.for_skeleton(driver.skeleton), apply))
+    pipeline = MotionPipeline.for_skeleton(driver.skeleton)
+    session.add_avatar(DrivenAvatar("humanoid", pipeline, apply))
     session.start()
     ctx = multiprocessing.get_context("spawn")
     ready = ctx.Event()
@@ -109,7 +138,7 @@ def run_rate(bpy, frames, rate, seconds, mode):
     child = ctx.Process(target=_child, args=(source.port, frames, rate, seconds, ready, out_w))
     child.start()
     ready.set()
-    ticks = []
+    ticks, cpu, waits = [], [], []
     next_tick = time.monotonic()
     end = next_tick + seconds + 1.0      # then a second to read what is still queued
     while time.monotonic() < end:
@@ -117,21 +146,28 @@ def run_rate(bpy, frames, rate, seconds, mode):
         delay = next_tick - time.monotonic()
         if delay > 0:
             time.sleep(delay)
-        t0 = time.perf_counter()
+        w0 = _run_delay()
+        t0, c0 = time.perf_counter(), time.thread_time()
         session.tick()
         ticks.append(time.perf_counter() - t0)
+        cpu.append(time.thread_time() - c0)
+        waits.append(_run_delay() - w0)
     child.join(10)
     sent = out_r.recv() if out_r.poll(1) else 0
     parser = source.parser
     stats = session.stats
     session.stop()
     ticks_ms = np.array(ticks[5:]) * 1000
+    cpu_ms = np.array(cpu[5:]) * 1000
+    wait_ms = np.array(waits[5:]) * 1000
     lat = np.array(latencies[5:]) * 1000
-    return {"mode": label, "in_process": source.in_process, "rate": rate, "sent": sent, "read": parser.packets, "malformed": parser.dropped,
+    return {"mode": label, "load": load, "in_process": source.in_process, "rate": rate, "sent": sent, "read": parser.packets, "malformed": parser.dropped,
             "counted": source.system_dropped,
             "frames": parser.frames, "delivered": stats.samples, "queue_dropped": source.stats.dropped,
             "applied": stats.applied, "tick_med": float(np.median(ticks_ms)), "tick_p95": float(np.percentile(ticks_ms, 95)),
-            "tick_max": float(ticks_ms.max()), "lat_med": float(np.median(lat)) if lat.size else float("nan"),
+            "tick_max": float(ticks_ms.max()), "cpu_med": float(np.median(cpu_ms)),
+            "cpu_p95": float(np.percentile(cpu_ms, 95)), "wait_p95": float(np.percentile(wait_ms, 95)),
+            "over": float(np.mean(ticks_ms > BUDGET_MS)), "solved": pipeline.solver.fast_frames + pipeline.solver.general_frames, "lat_med": float(np.median(lat)) if lat.size else float("nan"),
             "lat_p95": float(np.percentile(lat, 95)) if lat.size else float("nan"),
             "drain_to_apply": stats.latency_ms, "seconds": seconds}
 
@@ -147,20 +183,28 @@ def render(rows, parse, per_frame, bvh, version, load):
              "rate; the VMC source receives while a live session ticks at 60 Hz driving the sample "
              "humanoid (bpy), the receiver in each of three ways in turn (same run): reading and parsing in a thread "
              "of Blender's process handing over every frame (as it was), the same thread handing over at most 120 frames "
-             "a second (newer ones replacing one not yet handed over), and the default, a child process reading and "
-             "parsing, sending at most 120 finished frames a second to a light thread here. "
-             "Tick: the UI thread's work per tick (drain, solve, apply), budget 2 ms. Latency: from "
+             "a second (newer ones replacing one not yet handed over), and a child process reading and "
+             "parsing, sending at most 120 finished frames a second to a light thread here, with the session solving "
+             "every sample a tick brings (as it did) and, the default, only the newest (the earlier ones still go "
+             "through the facing and position filters and into the take). "
+             "Tick: the UI thread's work per tick (drain, filter, solve, apply), wall time, budget 2 ms; tick CPU: "
+             "the same tick's CPU time on its thread; tick waiting: the time in the tick that the thread was ready "
+             "but the system ran something else on the 2 cores (Linux's schedstat run delay; wall = CPU + waiting + "
+             "anything else, such as the interpreter lock). Latency: from "
              "the source reading the datagram completing a frame to its pose applied (includes waiting for the next tick, "
-             f"8.3 ms on average at 60 Hz); drain to apply: within the tick. Load average at the start: {load}.", "",
-             "| receiver | datagrams/s sent | read | not read | counted dropped by the system | frames/s parsed | samples/s to the tick | tick median ms | "
-             "tick p95 ms | tick max ms | latency median ms | latency p95 ms | drain to apply ms |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             f"8.3 ms on average at 60 Hz); drain to apply: within the tick. Load: the 1-minute load average as the row began (2 cores); "
+             f"at the start: {load}.", "",
+             "| receiver | load | datagrams/s sent | read | not read | counted dropped by the system | frames/s parsed | samples/s to the tick | "
+             "solves/s | tick median ms | tick p95 ms | tick max ms | ticks over 2 ms | tick CPU median ms | tick CPU p95 ms | "
+             "tick waiting p95 ms | latency median ms | latency p95 ms | drain to apply ms |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lost = r["sent"] - r["read"]
-        lines.append(f"| {r['mode']} | {r['sent'] / r['seconds']:.0f} | {r['read'] / r['seconds']:.0f} | {lost} "
+        lines.append(f"| {r['mode']} | {r['load']:.1f} | {r['sent'] / r['seconds']:.0f} | {r['read'] / r['seconds']:.0f} | {lost} "
                      f"({100 * lost / max(r['sent'], 1):.1f}%) | {r['counted']} | {r['frames'] / r['seconds']:.0f} | "
-                     f"{r['delivered'] / r['seconds']:.0f} | "
-                     f"{r['tick_med']:.3f} | {r['tick_p95']:.3f} | {r['tick_max']:.2f} | {r['lat_med']:.1f} | "
+                     f"{r['delivered'] / r['seconds']:.0f} | {r['solved'] / r['seconds']:.0f} | "
+                     f"{r['tick_med']:.3f} | {r['tick_p95']:.3f} | {r['tick_max']:.2f} | {100 * r['over']:.1f}% | "
+                     f"{r['cpu_med']:.3f} | {r['cpu_p95']:.3f} | {r['wait_p95']:.3f} | {r['lat_med']:.1f} | "
                      f"{r['lat_p95']:.1f} | {r['drain_to_apply']:.2f} |")
     lines += ["", "The source counts the datagrams the system dropped (Linux's SO_RXQ_OVFL, told with the next "
               "datagram queued, so the last burst's drops may be missing) and shows them in its status line.",
@@ -173,6 +217,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3.0)
     ap.add_argument("--rates", default="300,1000,3000,10000")
+    ap.add_argument("--modes", default=",".join(map(str, range(len(MODES)))),
+                    help="which receivers, by index: " + "; ".join(f"{i} {m[0]}" for i, m in enumerate(MODES)))
     ap.add_argument("--data", default=None)
     ap.add_argument("--no-write", action="store_true")
     args = ap.parse_args(argv)
@@ -190,7 +236,8 @@ def main(argv=None):
     parse, per_frame = parser_speed(frames)
     zzavatar_addon.register()
     try:
-        rows = [run_rate(bpy, frames, int(r), args.seconds, mode) for r in args.rates.split(",") for mode in MODES]
+        modes = [MODES[int(i)] for i in args.modes.split(",")]
+        rows = [run_rate(bpy, frames, int(r), args.seconds, mode) for r in args.rates.split(",") for mode in modes]
         for r in rows:
             if r["mode"].startswith("process") and r["in_process"]:
                 print(f"warning: {r['in_process']}", file=sys.stderr)

@@ -9,8 +9,9 @@ from pythonosc.osc_packet import OscPacket
 from pythonosc.parsing import osc_types
 
 from zzavatar_addon.__main__ import main
-from zzavatar_addon.core.skeleton import INDEX
-from zzavatar_addon.session.live import LiveSession
+from zzavatar_addon.core.skeleton import INDEX, template
+from zzavatar_addon.motion.pipeline import MotionPipeline
+from zzavatar_addon.session.live import DrivenAvatar, LiveSession
 from zzavatar_addon.sources.bvh import BvhSource
 from zzavatar_addon.sources.vmc import VmcSource
 from zzavatar_addon.vmc.bones import HUMAN_BODY_BONES
@@ -95,11 +96,12 @@ def test_our_sender_to_our_receiver_reproduces_the_motion():
     assert np.linalg.norm(moved[-1]) > 1.0
 
 
-def test_live_session_sends_what_it_receives_in_a_thread():
-    samples = _samples("cmu_12_01_walk.bvh", 20)
+def test_live_session_sends_each_ticks_newest_sample_in_a_thread():
+    every = _samples("cmu_12_01_walk.bvh", 1)[:60]
     with VmcSource(port=0, queue_size=64, max_rate=None) as receiver:
-        source = BvhSource(shared_file("bvh", "cmu_12_01_walk.bvh"), speed=None, threaded=False, batch=1)
+        source = BvhSource(shared_file("bvh", "cmu_12_01_walk.bvh"), speed=None, threaded=False, batch=3)
         session = LiveSession(source)
+        session.add_avatar(DrivenAvatar("a", MotionPipeline.for_skeleton(template()), lambda pose: None))
         sender = session.send_to(SenderThread(VmcSender("127.0.0.1", receiver.port)))
         session.start()
         for _ in range(20):
@@ -109,7 +111,11 @@ def test_live_session_sends_what_it_receives_in_a_thread():
         assert sender.sender._sock is None
         got = wait_for(receiver, 20)
     assert 15 <= len(got) <= 20
-    del samples
+    # each frame received is the newest of a tick's three samples (the third, sixth, ...)
+    expected = np.array([s.positions for s in every])
+    for g in got:
+        errors = [np.median(_bone_angles(g.positions[None], expected[i:i + 1])) for i in range(len(every))]
+        assert int(np.argmin(errors)) % 3 == 2 and min(errors) < 0.01
 
 
 def test_vmc_send_command_streams_a_bvh_in_real_time():

@@ -54,11 +54,19 @@ class MotionPipeline:
 
 def step_many(pipelines, sample):
     """``[p.step(sample) for p in pipelines]`` for distinct pipelines (avatars following the
-    same user), with the work they share done once: the facing and position-filter stage of
-    pipelines in the same state with the same settings (see `_same_prepare`), and the
-    solvers' work in one vectorised call where it can be."""
+    same user), with the work they share done once: the prepare stage (see `prepare_many`)
+    and the solvers' work in one vectorised call where it can be."""
     if len(pipelines) == 1:
         return [pipelines[0].step(sample)]
+    poses = solve_many([p.solver for p in pipelines], prepare_many(pipelines, sample))
+    return [p.finish(pose) for p, pose in zip(pipelines, poses)]
+
+
+def prepare_many(pipelines, sample):
+    """``[p.prepare(sample) for p in pipelines]`` for distinct pipelines, done once for
+    pipelines in the same state with the same settings (see `_same_prepare`)."""
+    if len(pipelines) == 1:
+        return [pipelines[0].prepare(sample)]
     # Each pipeline takes its prepared sample from the first earlier one that prepares its
     # own and would compute the same (judged on the states before this step).
     owners = []         # (pipeline, index in pipelines) of those preparing their own
@@ -80,8 +88,7 @@ def step_many(pipelines, sample):
         else:
             _copy_prepare_state(pipelines[j], p)
             prepared.append(prepared[j])
-    poses = solve_many([p.solver for p in pipelines], prepared)
-    return [p.finish(pose) for p, pose in zip(pipelines, poses)]
+    return prepared
 
 
 def _position_stages(pipeline):

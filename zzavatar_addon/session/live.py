@@ -1,17 +1,17 @@
 """The live session, drivable tick by tick with any clock.
 
 Each tick drains the source's queue, appends every raw sample to the take being recorded
-(flushed as written), runs each driven avatar's motion pipeline on the samples of its
-user in order, and hands the last solved pose to the avatar's apply callable. The modal
-operator calls `tick()` on a window-manager timer; tests and the command line call it in
-a loop with their own clock, so all of them run the same code.
+(flushed as written), runs each driven avatar's facing and position filters on the samples
+of its user in order, solves the newest and hands its pose to the avatar's apply callable.
+The modal operator calls `tick()` on a window-manager timer; tests and the command line
+call it in a loop with their own clock, so all of them run the same code.
 """
 
 import time
 from collections import deque
 
 from ..core.errors import ZZError
-from ..motion.pipeline import MotionPipeline, step_many
+from ..motion.pipeline import MotionPipeline, prepare_many, step_many
 
 TICK_RATE = 60.0         # ticks per second: the viewport timer's, and the command line's default
 HISTORY = 90             # raw samples kept per avatar for calibration (3 s at 30 fps)
@@ -174,18 +174,25 @@ class LiveSession:
     def _step(group, samples):
         """Step the pipelines of avatars following one user through that user's samples in order.
 
-        Avatars following the same user step together (their shared work done once, their
-        solves in one vectorised call); each pipeline sees the samples as it would alone."""
+        Only the newest sample's pose is applied, so the earlier ones go through the facing
+        and position filters only (their state must see every sample) and the newest is also
+        solved and rotation-filtered. Avatars following the same user step together (their
+        shared work done once, their solves in one vectorised call)."""
         pipelines = [a.pipeline for a in group]
         together = (len(group) > 1 and len(set(map(id, pipelines))) == len(group)
                     and all(type(p) is MotionPipeline for p in pipelines))
-        for s in samples:
-            poses = step_many(pipelines, s) if together else [p.step(s) for p in pipelines]
-            for avatar, pose in zip(group, poses):
-                avatar.history.append(s)
-                avatar.pose = pose
-        for avatar in group:
-            avatar.sample = samples[-1]
+        newest = samples[-1]
+        for s in samples[:-1]:
+            if together:
+                prepare_many(pipelines, s)
+            else:
+                for p in pipelines:
+                    p.prepare(s)
+        poses = step_many(pipelines, newest) if together else [p.step(newest) for p in pipelines]
+        for avatar, pose in zip(group, poses):
+            avatar.history.extend(samples)
+            avatar.pose = pose
+            avatar.sample = newest
             avatar.fresh = True
 
     def facing(self):
