@@ -25,7 +25,8 @@ class Graph:
         order = np.argsort(src, kind="stable")
         self.dst = dst[order]
         self.weight = wt[order]
-        self.starts = np.searchsorted(src[order], np.arange(self.n + 1))
+        self.starts = np.zeros(self.n + 1, np.int64)
+        np.cumsum(np.bincount(src, minlength=self.n), out=self.starts[1:])
         self.degree = np.diff(self.starts)
         self._lists = None
 
@@ -86,12 +87,10 @@ class Graph:
             a, b = a[keep], b[keep]
         lab = min_labels(self.n, a, b)
         if among is None:
-            uniq, inv = np.unique(lab, return_inverse=True)
-            return inv, len(uniq)
-        uniq, inv = np.unique(lab[among], return_inverse=True)
-        out = np.full(self.n, -1)
-        out[among] = inv
-        return out, len(uniq)
+            inv = first_node_order(lab)
+            return inv, int(inv.max()) + 1 if self.n else 0
+        inv = first_node_order(lab, among)
+        return inv, int(inv.max()) + 1 if among.any() else 0
 
     def neighbour_max(self, values):
         """The largest value among each node's neighbours (-inf for a node without any)."""
@@ -127,3 +126,18 @@ def min_labels(n, a, b):
             if np.array_equal(nxt, lab):
                 break
             lab = nxt
+
+
+def first_node_order(lab, among=None):
+    """Components numbered 0, 1, ... in the order of their smallest node, from min_labels'
+    labels (np.unique's inverse, without its sort); with `among` (n,) bool, the numbers of
+    those nodes' components only (-1 for the other nodes)."""
+    n = len(lab)
+    first = lab == np.arange(n)
+    if among is not None:
+        first &= among
+    number = np.cumsum(first) - 1
+    out = number[lab]
+    if among is not None:
+        out[~among] = -1
+    return out

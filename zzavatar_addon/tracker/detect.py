@@ -93,7 +93,8 @@ def medial_curve(points, dist, band=BAND):
     if not len(points):
         return np.zeros((0, 3))
     b = (dist / band).astype(np.int64)
-    uniq, inv = np.unique(b, return_inverse=True)
+    b -= b.min()
+    inv = (np.cumsum(np.bincount(b) > 0) - 1)[b]          # the bands present, numbered in order
     cnt = np.bincount(inv)
     out = np.stack([np.bincount(inv, points[:, k]) / cnt for k in range(3)], 1)
     return out
@@ -122,8 +123,9 @@ def label_limbs(parts, points, up, lat):
     c = parts.centre
     hc = (core - c) @ up
     lc = (core - c) @ lat
-    top, bottom = np.percentile(hc, 97), np.percentile(hc, 3)
-    half = 0.5 * (np.percentile(lc, 97) - np.percentile(lc, 3))
+    bottom, top = np.percentile(hc, (3, 97))
+    lat_low, lat_high = np.percentile(lc, (3, 97))
+    half = 0.5 * (lat_high - lat_low)
     parts.top, parts.bottom, parts.half_width = float(top), float(bottom), float(half)
     cand_head = []
     for limb in parts.limbs:

@@ -18,30 +18,36 @@ FS_B = np.repeat(CAP_B, len(_T))
 FS_T = np.tile(_T, len(CAP_A))
 
 
-def closest_on_capsules(q, x, qq=None, work=None):
+def closest_on_capsules(q, x, qq=None, work=None, q1=None):
     """Per point: parameter t (C, N) of the closest point on every capsule axis, and the
     distances (C, N) to those axes (by matrix products: no (C, N, 3) temporaries; capsules
     first, so that each capsule's row is one contiguous run for numpy's loops).
     qq: the points' squared norms (N,), when the caller has them; work: a (4 C, N) array to
-    compute in (the results are views of it), so that a fit's iterations allocate nothing."""
+    compute in (the results are views of it), so that a fit's iterations allocate nothing;
+    q1: the points as (4, N) rows x, y, z, 1, when the caller has them."""
     c = len(CAP_A)
     if work is None:
         work = np.empty((4 * c, len(q)))
+    if q1 is None:
+        q1 = np.vstack([q.T, np.ones(len(q))])
+    if qq is None:
+        qq = np.einsum("ij,ij->i", q, q)
     a = x[CAP_A]
     ab = x[CAP_B] - a
     ab2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)[:, None]
-    prod = np.matmul(np.concatenate([ab, a]), q.T, out=work[:2 * c])   # (ab . q, a . q)
+    # one product gives (q - a) . ab and |q - a|^2 - |q|^2 = -2 a . q + |a|^2
+    coef = np.empty((2 * c, 4))
+    coef[:c, :3] = ab
+    coef[:c, 3] = -np.einsum("ij,ij->i", a, ab)
+    coef[c:, :3] = -2.0 * a
+    coef[c:, 3] = np.einsum("ij,ij->i", a, a)
+    prod = np.matmul(coef, q1, out=work[:2 * c])
     qab = prod[:c]
-    qab -= np.einsum("ij,ij->i", a, ab)[:, None]            # (q - a) . ab
     t = np.divide(qab, ab2, out=work[2 * c:3 * c])
     np.clip(t, 0.0, 1.0, out=t)
-    if qq is None:
-        qq = np.einsum("ij,ij->i", q, q)
     # |q - a|^2 - t (2 (q - a) . ab - t |ab|^2), in place
     d2 = prod[c:]
-    d2 *= -2.0
     d2 += qq
-    d2 += np.einsum("ij,ij->i", a, a)[:, None]
     u = np.multiply(t, ab2, out=work[3 * c:])
     u -= qab
     u -= qab
@@ -131,7 +137,8 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
     n = len(q)
     ar = np.arange(n)
     qq = np.einsum("ij,ij->i", q, q)
-    qt = np.ascontiguousarray(q.T)
+    q1 = np.vstack([q.T, np.ones(n)])                     # (4, N): x, y, z, 1
+    qt = q1[:3]
     work, rows, one_hot = np.empty((4 * len(CAP_A), n)), np.empty((24, n)), np.zeros((n, len(CAP_A)))
     lengths = shape.lengths
     radii = shape.radii
@@ -153,9 +160,9 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
     for it in range(iters):
         rows_J, rows_r = [], []
         # data term: every point to its nearest capsule surface (robust Cauchy weights)
-        t, sd = closest_on_capsules(q, x, qq, work)
+        t, sd = closest_on_capsules(q, x, qq, work, q1)
         sd -= radii[:, None]
-        k = np.argmin(np.abs(sd), 0)
+        k = np.argmin(np.abs(sd, out=work[3 * len(CAP_A):]), 0)
         d = sd[k, ar]
         inl = np.abs(d) < params.data_outlier
         tt = t[k, ar]
@@ -184,39 +191,11 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
             rows_J.append(Jt)
             rows_r.append(((x[ti] - tp) / ts[:, None]).ravel())
         # temporal prior (its rows are the identity: added to H and g directly below)
-        # knees bend backwards only (forward = the pelvis's facing direction)
-        fwd = _forward(x)
-        for h, kn, an in KNEES:
-            mid = 0.5 * (x[h] + x[an])
-            g = fwd @ (x[kn] - mid)         # > 0: knee bent forward (allowed)
-            if g < 0:
-                Jk = np.zeros((N_FIT, 3))
-                Jk[kn] = fwd
-                Jk[h] = -0.5 * fwd
-                Jk[an] = -0.5 * fwd
-                rows_J.append(Jk.reshape(1, -1) / params.knee_sigma)
-                rows_r.append(np.array([g / params.knee_sigma]))
-        # elbows and knees cannot fold completely: a minimum root-to-end distance per limb
-        for (ra, mi, en), fold in _FOLDS:
-            v = x[en] - x[ra]
-            dist_re = _norm(v)
-            dmin = fold * (_norm(x[mi] - x[ra]) + _norm(x[en] - x[mi]))
-            if dist_re < dmin:
-                u = v / max(dist_re, 1e-9)
-                Jl = np.zeros((N_FIT, 3))
-                Jl[en] = u
-                Jl[ra] = -u
-                rows_J.append(Jl.reshape(1, -1) / params.knee_sigma)
-                rows_r.append(np.array([(dist_re - dmin) / params.knee_sigma]))
-        # feet point forward, not sideways
-        left = x[F["HIP_LEFT"]] - x[F["HIP_RIGHT"]]
-        left /= max(_norm(left), 1e-9)
-        for an, ft in FEET:
-            Jf = np.zeros((N_FIT, 3))
-            Jf[ft] = left
-            Jf[an] = -left
-            rows_J.append(Jf.reshape(1, -1) / params.foot_sigma)
-            rows_r.append(np.array([left @ (x[ft] - x[an]) / params.foot_sigma]))
+        # knees bend backwards only, elbows and knees cannot fold completely, feet point
+        # forward: a few rows, reckoned on Python floats (numpy's call costs dominate for 3-vectors)
+        joint_J, joint_r = _joint_rows(x.tolist(), params)
+        rows_J.append(joint_J)
+        rows_r.append(joint_r)
         # free space: axis samples must project onto the user and not in front of the surface
         if frame is not None:
             s = (1 - FS_T)[:, None] * x[FS_A] + FS_T[:, None] * x[FS_B]
@@ -242,9 +221,9 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
             step *= 0.15 / mx
         x = x + step
     # final association for support and quality
-    _, sd = closest_on_capsules(q, x, qq, work)
+    _, sd = closest_on_capsules(q, x, qq, work, q1)
     sd -= radii[:, None]
-    k = np.argmin(np.abs(sd), 0)
+    k = np.argmin(np.abs(sd, out=work[3 * len(CAP_A):]), 0)
     d = sd[k, ar]
     inl = np.abs(d) < 0.05
     support = np.bincount(k[inl], minlength=len(CAP_A))
@@ -259,15 +238,49 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
     return x, support, stats
 
 
-def _forward(x):
-    """Unit facing direction of the pelvis (toward the sensor when facing it)."""
-    lx, ly, lz = (x[F["HIP_LEFT"]] - x[F["HIP_RIGHT"]]).tolist()
-    ux, uy, uz = (x[F["ROOT"]] - x[F["WAIST"]]).tolist()
-    f = np.array([ly * uz - lz * uy, lz * ux - lx * uz, lx * uy - ly * ux])
-    return f / max(_norm(f), 1e-9)
+def _joint_rows(xl, params):
+    """The knee, fold and foot rows (K, 63) and residuals (K,) at joints xl (21 lists of 3)."""
+    rows, res = [], []
+    lx, ly, lz = _sub(xl[F["HIP_LEFT"]], xl[F["HIP_RIGHT"]])
+    ux, uy, uz = _sub(xl[F["ROOT"]], xl[F["WAIST"]])
+    fwd = _unit((ly * uz - lz * uy, lz * ux - lx * uz, lx * uy - ly * ux))
+    # knees bend backwards only (forward = the pelvis's facing direction)
+    for h, kn, an in KNEES:
+        off = [k - 0.5 * (a + b) for k, a, b in zip(xl[kn], xl[h], xl[an])]
+        g = _dot(fwd, off)                  # > 0: knee bent forward (allowed)
+        if g < 0:
+            rows.append(((kn, fwd, 1.0 / params.knee_sigma), (h, fwd, -0.5 / params.knee_sigma),
+                         (an, fwd, -0.5 / params.knee_sigma)))
+            res.append(g / params.knee_sigma)
+    # elbows and knees cannot fold completely: a minimum root-to-end distance per limb
+    for (ra, mi, en), fold in _FOLDS:
+        v = _sub(xl[en], xl[ra])
+        dist_re = math.sqrt(_dot(v, v))
+        dmin = fold * (math.dist(xl[mi], xl[ra]) + math.dist(xl[en], xl[mi]))
+        if dist_re < dmin:
+            u = [c / max(dist_re, 1e-9) for c in v]
+            rows.append(((en, u, 1.0 / params.knee_sigma), (ra, u, -1.0 / params.knee_sigma)))
+            res.append((dist_re - dmin) / params.knee_sigma)
+    # feet point forward, not sideways
+    left = _unit((lx, ly, lz))
+    for an, ft in FEET:
+        rows.append(((ft, left, 1.0 / params.foot_sigma), (an, left, -1.0 / params.foot_sigma)))
+        res.append(_dot(left, _sub(xl[ft], xl[an])) / params.foot_sigma)
+    out = np.zeros((len(rows), N_FIT * 3))
+    for i, row in enumerate(rows):
+        for j, vec, w in row:
+            out[i, 3 * j:3 * j + 3] = [c * w for c in vec]
+    return out, np.array(res)
 
 
-def _norm(v):
-    """Length of one 3-vector (np.linalg.norm's overhead is most of the time for one)."""
-    a, b, c = v.tolist()
-    return math.sqrt(a * a + b * b + c * c)
+def _sub(a, b):
+    return a[0] - b[0], a[1] - b[1], a[2] - b[2]
+
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _unit(v):
+    n = max(math.sqrt(_dot(v, v)), 1e-9)
+    return v[0] / n, v[1] / n, v[2] / n

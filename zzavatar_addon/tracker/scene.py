@@ -6,7 +6,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .floor import fit_floor_ransac, floor_from_gravity
-from ..core.geodesic import min_labels, roots
+from ..core.geodesic import first_node_order, min_labels, roots
 from .graph import SurfaceGraph, fill_holes, inner
 from .detect import CORE_DEPTH, body_axes, find_parts, label_limbs
 
@@ -88,7 +88,7 @@ def label_components(mask, points, max_step):
         edges_a.append(idx[sl_a][e])
         edges_b.append(idx[sl_b][e])
     lab = min_labels(len(nodes), np.concatenate(edges_a), np.concatenate(edges_b))
-    _, comp = np.unique(lab, return_inverse=True)
+    comp = first_node_order(lab)
     out = np.full(mask.shape, -1, np.int64)
     out.ravel()[nodes] = comp
     return out, int(comp.max()) + 1
@@ -215,9 +215,8 @@ class Scene:
             near = ((cen[:, None] > lo[big][None] - reach) & (cen[:, None] < hi[big][None] + reach)).all(-1)
             of = lambda c: sorted_pts[bounds[c]:bounds[c + 1]].astype(np.float64)      # noqa: E731
             big_pts = {}
-            for s, close in zip(small, near):
-                if not close.any():
-                    continue
+            some = near.any(1)
+            for s, close in zip(small[some], near[some]):
                 sp = of(s)
                 sp = sp[::max(1, len(sp) // FRAGMENT_SAMPLES)]
                 best, gap = None, FRAGMENT_GAP
@@ -248,8 +247,8 @@ class Scene:
         for b in big:
             p = pts[lab_on == b]
             h = p @ up
-            box[int(b)] = (np.percentile(p[:, 0], 5), np.percentile(p[:, 0], 95), h.min(), h.max(),
-                           float(np.median(p[:, 2])), float(np.median(h)))
+            x5, x95 = np.percentile(p[:, 0], (5, 95))
+            box[int(b)] = (x5, x95, h.min(), h.max(), float(np.median(p[:, 2])), float(np.median(h)))
         order = sorted(box, key=lambda b: box[b][5])          # lowest first
         for i, lower in enumerate(order):
             for upper in order[i + 1:]:
@@ -360,7 +359,8 @@ class Scene:
         g = blob.graph
         pts = g.points
         h = pts @ up
-        extent = float(np.percentile(h, 99) - np.percentile(h, 1))
+        low, high = np.percentile(h, (1, 99))
+        extent = float(high - low)
         if not PERSON_HEIGHT[0] <= extent <= PERSON_HEIGHT[1]:
             return False
         centred = pts - pts.mean(0)
@@ -369,7 +369,8 @@ class Scene:
         if np.mean(np.abs(centred @ vt[2]) < tol) >= PLANAR:
             return False
         core_lat = pts[blob.core] @ lat
-        if np.percentile(core_lat, 98) - np.percentile(core_lat, 2) > TORSO_WIDTH:
+        low, high = np.percentile(core_lat, (2, 98))
+        if high - low > TORSO_WIDTH:
             return False
         return True
 

@@ -175,7 +175,18 @@ def _shared_points(matched):
         if len(members) < 2:
             continue
         pts = np.concatenate([b.graph.points for b, _ in members])
-        dist = np.stack([u.surface_distance(pts) for _, u in members])
+        # each blob's points measured to its own user's body first; another body only where
+        # it may be nearer (its box, less its largest radius, is nearer than that)
+        dist = np.full((len(members), len(pts)), np.inf)
+        start = 0
+        for k, (b, u) in enumerate(members):
+            end = start + len(b.graph.points)
+            dist[k, start:end] = u.surface_distance(pts[start:end])
+            start = end
+        best = dist.min(0)
+        for k, (_, u) in enumerate(members):
+            need = np.flatnonzero(np.isinf(dist[k]) & (u.surface_bound(pts) <= best))
+            dist[k, need] = u.surface_distance(pts[need])
         owner = np.argmin(dist, 0)
         for k, (_, u) in enumerate(members):
             out[id(u)] = u.points(pts[owner == k])

@@ -133,6 +133,13 @@ class User:
             np.min(np.abs(dist, out=dist), 0, out=out[s:s + SURFACE_BLOCK])
         return out
 
+    def surface_bound(self, q):
+        """A lower bound (N,) of surface_distance: the distance to the predicted joints' box,
+        less the largest radius (every capsule's axis lies in that box)."""
+        x = self.predicted()
+        gap = np.maximum(np.maximum(x.min(0) - q, q - x.max(0)), 0.0)
+        return np.sqrt(np.einsum("ij,ij->i", gap, gap)) - self.shape.radii.max()
+
     def targets(self, blob, up, lat, scene):
         """Soft targets from the body parts found in this frame: (indices, positions, sigmas),
         with the joints found and which were. While tracking, arms and legs are matched to
