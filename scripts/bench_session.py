@@ -92,18 +92,19 @@ def _timer_loop(seconds, on_tick, rate=TIMER_HZ):
         on_tick()
 
 
-def ui_ticks(make_source, seconds, count_calls=False):
+def ui_ticks(make_source, seconds, count_calls=False, background="NONE"):
     """The UI thread's work per tick with both avatars following one user: `runtime.tick` (what the modal
     operator calls: settings poll, drain, filter, solve, write both armatures, overlay) timed on the wall
     clock and in the thread's CPU time, then the depsgraph update (`view_layer.update()`) after it. Ticks
     that applied both avatars. With count_calls, the numpy calls of those ticks instead (no timing)."""
     arms, meshes = _scene_with_avatars()
+    bpy.context.scene.zzavatar.background = background
     made = make_source()
     source, closer = made if isinstance(made, tuple) else (made, None)
     context = bpy.context
     layer = context.view_layer
     runtime.start(context, source=source)
-    out = {"work": [], "cpu": [], "graph": [], "ticks": 0, "calls": None, "bones": sum(len(a.pose.bones) for a in arms),
+    out = {"work": [], "every": [], "cpu": [], "graph": [], "ticks": 0, "calls": None, "bones": sum(len(a.pose.bones) for a in arms),
            "verts": sum(len(m.data.vertices) for m in meshes), "kind": source.kind, "load": os.getloadavg()[0]}
     calls = []
 
@@ -121,6 +122,7 @@ def ui_ticks(make_source, seconds, count_calls=False):
         if applied:
             layer.update()
         t2 = time.perf_counter()
+        out["every"].append(t1 - t0)
         if applied == 2:
             out["work"].append(t1 - t0)
             out["cpu"].append(c1 - c0)
@@ -154,19 +156,22 @@ def per_source(data, seconds, rounds):
                lambda: _file_source("BVH", data / "bvh" / "cmu_01_01.bvh")),
               ("Kinect v1 (emulated device, person rendered waving), device and tracker each in a process "
                "of its own (the default)", lambda: _kinect_source(depth, "process", "process")),
+              ("Kinect v1, as above, the sensor's depth image shown behind the avatars",
+               lambda: _kinect_source(depth, "process", "process"), "DEPTH"),
               ("Kinect v1, as above, the device read in a thread of Blender's process",
                lambda: _kinect_source(depth, "process", "thread")),
               ("Kinect v1, as above, device and tracker in threads of Blender's process",
                lambda: _kinect_source(depth, "thread", "thread"))]
-    runs = [[ui_ticks(make, seconds) for _, make in makers] for _ in range(rounds)]
+    makers = [(m + ("NONE",))[:3] for m in makers]
+    runs = [[ui_ticks(make, seconds, background=bg) for _, make, bg in makers] for _ in range(rounds)]
     rows = []
-    for k, (label, make) in enumerate(makers):
+    for k, (label, make, bg) in enumerate(makers):
         mine = [r[k] for r in runs]
         p95s = [_ms(r["work"], 95) if r["work"] else float("inf") for r in mine]
         row = mine[int(np.argmin(p95s))]
         row["p95s"], row["label"] = p95s, label
         if NumpyCalls.available:
-            row["calls"] = ui_ticks(make, min(seconds, 3.0), count_calls=True)["calls"]
+            row["calls"] = ui_ticks(make, min(seconds, 3.0), count_calls=True, background=bg)["calls"]
         rows.append(row)
     return rows
 
@@ -384,19 +389,20 @@ def _ms(xs, q=50):
 
 def _tick_rows(rows):
     lines = ["| source | ticks | UI-thread work median (ms) | p95 (ms) | p95 of each round (ms) | its CPU time p95 (ms) "
+             "| p95 over every tick (ms) "
              "| Blender's other threads (% of a core) | depsgraph median (ms) | work / depsgraph (medians) "
              "| numpy calls per tick | p95 goal (2 ms) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         w, c, g = np.array(r["work"]), np.array(r["cpu"]), np.array(r["graph"])
         if not len(w):
-            lines.append(f"| {r['label']} | 0 of {r['ticks']} applied both avatars | | | | | | | | | not measured |")
+            lines.append(f"| {r['label']} | 0 of {r['ticks']} applied both avatars | | | | | | | | | | not measured |")
             continue
         calls = "n/a" if r["calls"] is None else f"{r['calls']:.0f}"
         p95 = _ms(w, 95)
         rounds = ", ".join(f"{p:.2f}" for p in r["p95s"])
         lines.append(f"| {r['label']} | {len(w)} of {r['ticks']} | {_ms(w):.3f} | **{p95:.3f}** | {rounds} | {_ms(c, 95):.3f} | "
-                     f"{100 * r['others']:.1f} | {_ms(g):.3f} | {np.median(w) / np.median(g):.2f} | {calls} | "
+                     f"{_ms(r['every'], 95):.3f} | {100 * r['others']:.1f} | {_ms(g):.3f} | {np.median(w) / np.median(g):.2f} | {calls} | "
                      f"{'met' if p95 <= GOAL_P95_MS else f'NOT met ({p95 / GOAL_P95_MS:.1f} times)'} |")
     return lines
 
@@ -429,7 +435,9 @@ def render(rows, lat, bake, bvh_name, seconds, rounds):
         f"machine is shared, and another process's burst shows as a long tick), every round's p95 beside it. Wall "
         f"time of the tick (what the user feels) and, beside it, the CPU time of the UI thread in it (the rest is "
         f"waiting for the GIL held by the source's thread); then the depsgraph update (`view_layer.update()`), "
-        f"timed apart, as information. Ticks that applied both avatars. Numpy calls: calls from our code into "
+        f"timed apart, as information. Ticks that applied both avatars (the heaviest), and beside them the p95 "
+        f"over every tick (with a sensor image shown, a new image is copied in a tick that posed no avatar when "
+        f"one follows within two ticks, so it shows there). Numpy calls: calls from our code into "
         f"numpy in such a tick (median; counted in a separate run with Python 3.12's sys.monitoring, n/a before).",
         "",
         *_tick_rows(rows),

@@ -105,3 +105,25 @@ def test_point_cloud():
     assert np.isnan(p[0, 0]).all()
     f = c.Intrinsics.from_zero_plane()
     assert 570 < f.fx < 580
+
+
+def test_a_depth_preview_is_grey_by_distance_rows_bottom_up():
+    from zzavatar_addon.kinect.convert import FAR_GREY, NEAR_GREY, preview, raw_to_mm_table
+    table = raw_to_mm_table()
+    raw_at = lambda mm: int(np.argmin(np.abs(table[:2047].astype(float) - mm)))   # noqa: E731
+    depth = np.full((480, 640), 2047, np.uint16)                  # no depth anywhere...
+    depth[:240] = raw_at(NEAR_GREY)                               # ...but near at the top
+    depth[240:, :320] = raw_at(FAR_GREY)                          # far at the bottom left
+    depth[240:, 320:] = raw_at((NEAR_GREY + FAR_GREY) / 2)        # half-way at the bottom right
+    rgba = preview("depth", depth, 2, table)
+    assert rgba.shape == (240, 320, 4) and rgba.dtype == np.float32 and np.all(rgba[..., 3] == 1.0)
+    grey = rgba[..., 0]
+    assert np.array_equal(grey, rgba[..., 1]) and np.array_equal(grey, rgba[..., 2])
+    assert np.allclose(grey[120:], 1.0, atol=0.01)                # the top of the frame is the last rows
+    assert np.allclose(grey[:120, :160], 0.0, atol=0.01) and np.allclose(grey[:120, 160:], 0.5, atol=0.01)
+    none = np.full((480, 640), 2047, np.uint16)
+    assert not preview("depth", none, 2, table)[..., :3].any()
+    rgb = np.zeros((480, 640, 3), np.uint8)
+    rgb[1, 0] = (255, 51, 0)                                      # a sampled pixel of the top row pair
+    colour = preview("rgb", rgb, 2)
+    assert np.allclose(colour[-1, 0], (1.0, 0.2, 0.0, 1.0)) and not colour[:-1, :, :3].any()

@@ -96,3 +96,26 @@ def test_the_device_is_read_in_a_process_of_its_own():
         assert source.status.startswith("streaming") and "thread" not in source.status
     finally:
         source.stop()
+
+
+def test_the_background_is_converted_off_the_ui_thread():
+    import threading
+
+    source = KinectPoseSource(emulate=True)
+    makers = []
+    real = source.kinect._make_preview
+
+    def noted(kind, data, ts):      # the real conversion, noting the thread it runs on
+        makers.append(threading.get_ident())
+        real(kind, data, ts)
+    source.kinect._make_preview = noted
+    source.start()
+    try:
+        assert _until(source, lambda: source.sensor_image("depth") is not None)
+        serial, rgba = source.sensor_image("depth")
+        assert source.sensor_image("depth", since=serial) is None or source.kinect.previews["depth"][0] != serial[1]
+    finally:
+        source.stop()
+    assert makers and threading.get_ident() not in makers
+    assert serial[0] == "depth" and rgba.shape == (240, 320, 4) and np.all(rgba[..., 3] == 1.0)
+    assert 0.0 <= rgba[..., 0].min() and rgba[..., 0].max() <= 1.0 and rgba[..., 0].std() > 0.02

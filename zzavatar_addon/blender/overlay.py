@@ -21,6 +21,7 @@ _BONES = [(INDEX[j], INDEX[p]) for j, p in TEMPLATE_PARENTS.items() if p is not 
 COLOURS = {TRACKED: (0.1, 0.9, 0.2, 1.0), INFERRED: (1.0, 0.8, 0.1, 1.0)}   # by state
 LINE_WIDTH = 3.0   # pixels
 JOINT_SIZE = 7.0   # pixels
+MAX_DEFER = 2      # ticks a new sensor image may wait for one that poses no avatar
 
 
 def skeleton_geometry(runtime):
@@ -176,12 +177,18 @@ def render_offscreen(width, height, images=(), view_projection=None, geometry=No
     return np.array(pixels.to_list(), np.float32).reshape(height, width, 4)
 
 
-def update_sensor_image(runtime):
+def update_sensor_image(runtime, busy=False):
     """Copy the source's newest colour or depth image into the sensor image, in one
-    foreach_set, only when the sensor delivered a new one (the source converts it into a
-    buffer it reuses)."""
+    foreach_set, only when the sensor delivered a new one (the source's worker converted it,
+    into buffers it reuses). busy: this tick already posed avatars, so the copy waits for the
+    next tick (at most MAX_DEFER ticks): a 30 fps sensor's frames and skeletons then land in
+    alternate ticks of the 60 Hz timer, not both in one."""
     if _handles.get("background") is None:
         return
+    if busy and _shown.get("deferred", 0) < MAX_DEFER:
+        _shown["deferred"] = _shown.get("deferred", 0) + 1
+        return
+    _shown["deferred"] = 0
     source = runtime.session.source
     scene = bpy.data.scenes.get(runtime.scene_name)
     kind = "depth" if scene is not None and scene.zzavatar.background == "DEPTH" else "color"

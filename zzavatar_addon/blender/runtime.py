@@ -125,7 +125,7 @@ def tick(context):
     applied = _runtime.session.tick()
     _apply_blends(_runtime)
     overlay.sync(context.scene, _runtime, redraw=False)
-    overlay.update_sensor_image(_runtime)
+    overlay.update_sensor_image(_runtime, busy=applied > 0)
     return applied
 
 

@@ -226,3 +226,28 @@ def depth_to_points(depth_mm, intrinsics=KINECT_V1_DEPTH_INTRINSICS):
     pts[..., 1] = z * v[:, None]
     pts[..., 2] = z
     return pts
+
+
+NEAR_GREY, FAR_GREY = 500.0, 4500.0   # mm shown white and black in a depth preview
+
+
+def preview(kind, data, step=2, mm_table=None, out=None):
+    """A frame as a viewport background shows it: float32 RGBA (H / step, W / step, 4), rows
+    bottom-up, alpha 1. kind "depth": raw 11-bit values as grey, near white, far and none
+    black (mm_table: the camera's raw-to-millimetre table); "rgb": uint8 colour. `out`: a
+    buffer of that shape to write into."""
+    h, w = data.shape[0] // step, data.shape[1] // step
+    if out is None or out.shape != (h, w, 4):
+        out = np.ones((h, w, 4), np.float32)
+    rows = data[::-step, ::step][:h, :w]
+    if kind == "depth":
+        table = mm_table if mm_table is not None else raw_to_mm_table()
+        mm = table[np.minimum(rows, 2047)].astype(np.float32)
+        grey = np.clip((FAR_GREY - mm) * (1.0 / (FAR_GREY - NEAR_GREY)), 0.0, 1.0)
+        grey[mm == 0] = 0.0
+        out[..., 0] = grey
+        out[..., 1] = grey
+        out[..., 2] = grey
+    else:
+        np.multiply(rows, 1.0 / 255.0, out=out[..., :3])
+    return out

@@ -9,9 +9,12 @@ import numpy as np
 
 from ..core.errors import ZZError
 from ..core.queues import drain, put_newest
-from .convert import bayer_grbg_to_rgb, raw_to_mm_table, unpack_10bit, unpack_11bit
+from .convert import bayer_grbg_to_rgb, preview, raw_to_mm_table, unpack_10bit, unpack_11bit
 from .device import NUM_XFERS, PKTS_PER_XFER, KinectDevice
 from .discovery import find_kinect, find_kinects
+
+
+PREVIEW_BUFFERS = 3
 
 
 @dataclass
@@ -49,6 +52,14 @@ class KinectSource:
         self.decode_video = True
         self.video_undecoded = 0
         self.latest = KinectFrame()
+        # Viewport backgrounds: for the kinds ("depth", "rgb") in preview_kinds, the thread that
+        # receives frames also converts each into previews[kind] = (timestamp, RGBA at
+        # 1/preview_step), so that the UI thread only copies it into the image. Each kind rotates
+        # PREVIEW_BUFFERS buffers: the one the UI thread took stays untouched for two frames.
+        self.preview_kinds = frozenset()
+        self.preview_step = 2
+        self.previews = {}
+        self._preview_buffers = {}
         self.mm_table = None
         self.registration = None
         self.last_error = ""
@@ -170,7 +181,17 @@ class KinectSource:
         return dev
 
     def _put(self, item):
+        kind, data, ts, _ = item
+        if kind in self.preview_kinds:
+            self._make_preview(kind, data, ts)
         self.queue_overflows += put_newest(self.queue, item)
+
+    def _make_preview(self, kind, data, ts):
+        ring = self._preview_buffers.setdefault(kind, [None] * PREVIEW_BUFFERS)
+        out = preview(kind, data, self.preview_step, self.mm_table, ring[-1])
+        ring.insert(0, ring.pop())
+        ring[0] = out
+        self.previews[kind] = (ts, out)
 
     def _on_depth(self, raw, ts):
         data = unpack_11bit(raw) if self.convert else bytes(raw)

@@ -10,7 +10,6 @@ tracker the source streams depth and colour only (for the viewport background).
 
 import time
 
-import numpy as np
 
 from ..tracker.frames import DISPARITY
 from ..tracker.process import TrackerProcess
@@ -18,8 +17,7 @@ from ..tracker.worker import TrackerWorker
 from .base import PoseSource
 
 
-BACKGROUND_STEP = 2          # the viewport background at 320x240: a quarter of the pixels to copy
-NEAR_GREY, FAR_GREY = 500.0, 4500.0   # mm shown white and black in the depth background
+BACKGROUND_STEP = 2          # the viewport background at 320x240: a quarter of the pixels to convert and copy
 COLOR_IDLE = 1.0             # s without a look at the colour image before it is no longer decoded
 
 
@@ -58,7 +56,7 @@ class KinectPoseSource(PoseSource):
         self.frame = None
         self.frames_seen = 0
         self._depth_seen = None
-        self._rgba = {}
+        self._preview_asked = {}
         self._color_asked = None
         kinect.decode_video = False
 
@@ -105,6 +103,12 @@ class KinectPoseSource(PoseSource):
         asked = self._color_asked
         if self.kinect.decode_video and (asked is None or self.clock() - asked > COLOR_IDLE):
             self.kinect.decode_video = False
+        kinds = self.kinect.preview_kinds
+        if kinds:
+            now = self.clock()
+            idle = {k for k in kinds if now - self._preview_asked.get(k, now) > COLOR_IDLE}
+            if idle:
+                self.kinect.preview_kinds = kinds - idle
         frame = self.kinect.refresh()
         if frame is not None:
             self.frame = frame
@@ -137,26 +141,16 @@ class KinectPoseSource(PoseSource):
         self.kinect.decode_video = True
 
     def sensor_image(self, kind, since=None):
-        if kind != "depth":
+        """The newest preview the driver's side made of the colour or depth image (see
+        KinectSource.preview_kinds; asking turns it on, for COLOR_IDLE s)."""
+        key = "depth" if kind == "depth" else "rgb"
+        self._preview_asked[key] = self.clock()
+        if key not in self.kinect.preview_kinds:
+            self.kinect.preview_step = BACKGROUND_STEP
+            self.kinect.preview_kinds = self.kinect.preview_kinds | {key}
+        if key == "rgb":
             self._want_color()
-        f = self.frame
-        if f is None:
+        got = self.kinect.previews.get(key)
+        if got is None or (kind, got[0]) == since:
             return None
-        data, serial = (f.depth, ("depth", f.depth_timestamp)) if kind == "depth" else (
-            f.rgb, ("color", f.rgb_timestamp))
-        if data is None or serial == since:
-            return None
-        step = BACKGROUND_STEP
-        h, w = data.shape[0] // step, data.shape[1] // step
-        buf = self._rgba.get(kind)
-        if buf is None or buf.shape[:2] != (h, w):
-            buf = self._rgba[kind] = np.ones((h, w, 4), np.float32)
-        if kind == "depth":
-            mm = self.kinect.depth_mm(data[::-step, ::step][:h, :w]).astype(np.float32)
-            grey = np.where(mm > 0, np.clip((FAR_GREY - mm) / (FAR_GREY - NEAR_GREY), 0.0, 1.0), 0.0)
-            buf[..., 0] = grey
-            buf[..., 1] = grey
-            buf[..., 2] = grey
-        else:
-            np.multiply(data[::-step, ::step][:h, :w], 1.0 / 255.0, out=buf[..., :3])
-        return serial, buf
+        return (kind, got[0]), got[1]
