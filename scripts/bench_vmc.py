@@ -181,7 +181,7 @@ def render(rows, parse, per_frame, bvh, version, load):
              f"`python scripts/bench_vmc.py`: a child process sends {bvh} as VMC (our sender's datagrams, "
              f"{per_frame:.1f} a frame: bundles of the bones under 1400 bytes, then OK and T) to 127.0.0.1 at a fixed "
              "rate; the VMC source receives while a live session ticks at 60 Hz driving the sample "
-             "humanoid (bpy), the receiver in each of three ways in turn (same run): reading and parsing in a thread "
+             "humanoid (bpy), the receiver in each of four ways in turn (same run): reading and parsing in a thread "
              "of Blender's process handing over every frame (as it was), the same thread handing over at most 120 frames "
              "a second (newer ones replacing one not yet handed over), and a child process reading and "
              "parsing, sending at most 120 finished frames a second to a light thread here, with the session solving "
