@@ -85,20 +85,24 @@ class BodyShape:
         return out
 
 
+_SIDES = ("LEFT", "RIGHT")
+_WRISTS = np.array([INDEX[f"WRIST_{s}"] for s in _SIDES])
+_TIPS = np.array([INDEX[f"INDEX_{s}"] for s in _SIDES])
+_FOLLOW = np.array([[INDEX[f"HAND_{s}"], INDEX[f"THUMB_{s}"]] for s in _SIDES])   # (2 sides, 2)
+_REST_DIR = REST[_TIPS] - REST[_WRISTS]
+_REST_LEN = np.linalg.norm(_REST_DIR, axis=1)
+_REST_OFF = REST[_FOLLOW] - REST[_WRISTS][:, None]
+
+
 def full_skeleton(x):
     """All 25 joints (25, 3) from the fitted joints (21, 3): hand and thumb follow the hand bone."""
     from .rotations import swing
     out = np.zeros((len(JOINTS), 3))
     out[FIT_INDEX] = x
-    for side in ("LEFT", "RIGHT"):
-        w, i = INDEX[f"WRIST_{side}"], INDEX[f"INDEX_{side}"]
-        rest_dir = REST[i] - REST[w]
-        cur = out[i] - out[w]
-        k = np.linalg.norm(cur) / np.linalg.norm(rest_dir)
-        r = swing(rest_dir, cur)
-        for name in ("HAND", "THUMB"):
-            j = INDEX[f"{name}_{side}"]
-            out[j] = out[w] + k * (r @ (REST[j] - REST[w]))
-        # the hand joint at the palm's centre (the template's sits almost on the wrist)
-        out[INDEX[f"HAND_{side}"]] = out[w] + PALM * (out[i] - out[w])
+    wrist, cur = out[_WRISTS], out[_TIPS] - out[_WRISTS]
+    k = np.linalg.norm(cur, axis=1) / _REST_LEN
+    r = swing(_REST_DIR, cur)                                # both sides at once
+    out[_FOLLOW] = wrist[:, None] + k[:, None, None] * np.einsum("sij,snj->sni", r, _REST_OFF)
+    # the hand joint at the palm's centre (the template's sits almost on the wrist)
+    out[_FOLLOW[:, 0]] = wrist + PALM * cur
     return out

@@ -7,6 +7,7 @@ import numpy as np
 from .body import CAP_A, CAP_B, F, PAIR_A, PAIR_B, PAIR_KIND
 
 N_FIT = len(F)
+_HIP_L, _HIP_R, _ROOT, _WAIST = F["HIP_LEFT"], F["HIP_RIGHT"], F["ROOT"], F["WAIST"]
 KNEES = [(F[f"HIP_{s}"], F[f"KNEE_{s}"], F[f"ANKLE_{s}"]) for s in ("LEFT", "RIGHT")]
 FEET = [(F[f"ANKLE_{s}"], F[f"FOOT_{s}"]) for s in ("LEFT", "RIGHT")]
 ELBOWS = [(F[f"SHOULDER_{s}"], F[f"ELBOW_{s}"], F[f"WRIST_{s}"]) for s in ("LEFT", "RIGHT")]
@@ -34,17 +35,19 @@ def closest_on_capsules(q, x, qq=None, work=None, q1=None):
         qq = np.einsum("ij,ij->i", q, q)
     a = x[CAP_A]
     ab = x[CAP_B] - a
-    ab2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12)[:, None]
     # one product gives (q - a) . ab and |q - a|^2 - |q|^2 = -2 a . q + |a|^2
     coef = np.empty((2 * c, 4))
     coef[:c, :3] = ab
-    coef[:c, 3] = -np.einsum("ij,ij->i", a, ab)
-    coef[c:, :3] = -2.0 * a
-    coef[c:, 3] = np.einsum("ij,ij->i", a, a)
+    coef[c:, :3] = a
+    prods = coef[:, :3] * np.concatenate([a, a])            # a . ab, |a|^2 by rows
+    coef[:c, 3] = -prods[:c].sum(1)
+    coef[c:, 3] = prods[c:].sum(1)
+    coef[c:, :3] *= -2.0
+    ab2 = np.maximum((ab * ab).sum(1), 1e-12)[:, None]
     prod = np.matmul(coef, q1, out=work[:2 * c])
     qab = prod[:c]
     t = np.divide(qab, ab2, out=work[2 * c:3 * c])
-    np.clip(t, 0.0, 1.0, out=t)
+    np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)     # np.clip's wrapper costs more
     # |q - a|^2 - t (2 (q - a) . ab - t |ab|^2), in place
     d2 = prod[c:]
     d2 += qq
@@ -57,22 +60,19 @@ def closest_on_capsules(q, x, qq=None, work=None, q1=None):
     return t, np.sqrt(d2, out=d2)
 
 
-_EYE3 = np.eye(3)
-_DIAG = np.arange(N_FIT * 3) * (N_FIT * 3 + 1)          # flat indices of a (63, 63) diagonal
-# the free-space rows' Jacobian (S*3, 63) at unit weight: fixed, as the samples sit at fixed t
-_FS_J = np.zeros((len(FS_T), 3, N_FIT, 3))
-_FS_J[np.arange(len(FS_T)), :, FS_A] += (1 - FS_T)[:, None, None] * _EYE3
-_FS_J[np.arange(len(FS_T)), :, FS_B] += FS_T[:, None, None] * _EYE3
+_M = N_FIT * 3                                          # unknowns: 21 joints x 3
+_R3 = np.arange(3)
+_DIAG = np.arange(_M) * (_M + 1)                        # flat indices of the (63, 63) diagonal
 # n n^T has six distinct entries; _SYM[r][s] is the one at (r, s)
 _I6, _J6 = np.array([0, 0, 0, 1, 1, 2]), np.array([0, 1, 2, 1, 2, 2])
 _SYM = ((0, 1, 2), (1, 3, 4), (2, 4, 5))
 
 
 def _scatter():
-    """Where each capsule's sums (see _data_normal) go in the flat (63 * 63 + 63) normal
+    """Where each capsule's sums (see _data_sums) go in the flat (63 * 63 + 63) normal
     equations: (source column, destination) pairs, for one np.bincount."""
     src, dst = [], []
-    n = N_FIT * 3
+    n = _M
     for c, (a, b) in enumerate(zip(CAP_A.tolist(), CAP_B.tolist())):
         for blk, i, j in ((0, a, a), (1, a, b), (1, b, a), (2, b, b)):
             for r in range(3):
@@ -89,10 +89,31 @@ def _scatter():
 _SRC, _DST = _scatter()
 
 
-def _data_normal(k, t, nrm, w, d, rows, one_hot):
-    """The data rows' share of the normal equations (J^T J, J^T r), summed per capsule: a
-    point's row holds -w (1 - t) n at the capsule's first joint and -w t n at its second
-    (nrm: the normals as (3, N); rows (24, N) and one_hot (N, C) zeros: work arrays)."""
+def _blocks(i, j):
+    """Flat indices (9,) of the 3x3 block (i, j) of the (63, 63) normal matrix."""
+    return ((3 * i + _R3)[:, None] * _M + 3 * j + _R3[None]).ravel()
+
+
+# a pair's row holds u at its joint b and -u at a: u u^T to the blocks (a, a) and (b, b), -u u^T
+# to (a, b) and (b, a); r u to b's gradient and -r u to a's
+_PAIR_DST = np.concatenate([np.concatenate([_blocks(a, a), _blocks(b, b), _blocks(a, b), _blocks(b, a),
+                                            _M * _M + 3 * b + _R3, _M * _M + 3 * a + _R3])
+                            for a, b in zip(PAIR_A.tolist(), PAIR_B.tolist())])
+_PAIR_SIGN = np.repeat([1.0, 1.0, -1.0, -1.0], 9)
+# a free-space sample's rows hold (1 - t) at its joint a and t at b (per axis): fixed values
+_FS_DST = np.array([np.concatenate([(3 * a + _R3) * (_M + 1), (3 * b + _R3) * (_M + 1),
+                                    (3 * a + _R3) * _M + 3 * b + _R3, (3 * b + _R3) * _M + 3 * a + _R3])
+                    for a, b in zip(FS_A.tolist(), FS_B.tolist())])
+_FS_VAL = np.repeat(np.stack([(1 - FS_T) ** 2, FS_T ** 2, (1 - FS_T) * FS_T, (1 - FS_T) * FS_T], 1), 3, axis=1)
+_FS_GDST = _M * _M + np.stack([3 * FS_A[:, None] + _R3, 3 * FS_B[:, None] + _R3], 1)   # (S, 2, 3)
+_FS_GW = np.stack([1 - FS_T, FS_T], 1)                                      # (S, 2)
+
+
+def _data_sums(k, t, nrm, w, d, rows, one_hot):
+    """The data rows' share of the normal equations (J^T J, J^T r), summed per capsule (24, C),
+    for _SRC and _DST to scatter: a point's row holds -w (1 - t) n at the capsule's first joint
+    and -w t n at its second (nrm: the normals as (3, N); rows (24, N) and one_hot (N, C)
+    zeros: work arrays)."""
     n = len(k)
     ww = w * w
     o = nrm[_I6] * nrm[_J6]                                 # (6, N): n n^T's distinct entries
@@ -102,11 +123,9 @@ def _data_normal(k, t, nrm, w, d, rows, one_hot):
     np.multiply((np.stack([s, t]) * (-ww * d))[:, None], nrm[None], out=rows[18:].reshape(2, 3, n))
     ar = np.arange(n)
     one_hot[ar, k] = 1.0
-    per = rows @ one_hot                                    # (24, C) sums per capsule
+    per = rows @ one_hot
     one_hot[ar, k] = 0.0
-    m = N_FIT * 3
-    out = np.bincount(_DST, weights=per.ravel()[_SRC], minlength=m * m + m)
-    return out[:m * m].reshape(m, m), out[m * m:]
+    return per
 
 
 class FitParams:
@@ -144,21 +163,16 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
     radii = shape.radii
     lw = 1.0 / (np.array([params.length_sigma, params.rigid_sigma, params.soft_sigma])[PAIR_KIND]
                 * length_scale)
-    m = len(PAIR_A)
-    rows_m = np.arange(m)
     fs_w = 1.0 / params.freespace_sigma
-    fs_J = (_FS_J * fs_w).reshape(len(FS_T), 3, N_FIT * 3)
+    fixed_dst = np.concatenate([_DST, _PAIR_DST])
+    diag_t = None
     if targets is not None and len(targets[0]):
+        # a found part's rows are the identity over its sigma: the diagonal and the gradient only
         ti, tp, ts = targets
-        kt = len(ti)
-        Jt = np.zeros((kt, 3, N_FIT, 3))
-        Jt[np.arange(kt), :, ti] = _EYE3[None] / ts[:, None, None]
-        Jt = Jt.reshape(kt * 3, -1)
-    else:
-        ti = None
+        diag_t = ((3 * ti)[:, None] + _R3).ravel()
+        w_t = np.repeat(1.0 / ts ** 2, 3)
     stats = {}
     for it in range(iters):
-        rows_J, rows_r = [], []
         # data term: every point to its nearest capsule surface (robust Cauchy weights)
         t, sd = closest_on_capsules(q, x, qq, work, q1)
         sd -= radii[:, None]
@@ -176,26 +190,15 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
         nrm /= np.maximum(np.sqrt(np.einsum("ij,ij->j", nrm, nrm)), 1e-9)
         wr = 1.0 / np.sqrt(1.0 + (d / params.data_sigma) ** 2)
         wr = np.where(inl, wr, 0.0) / params.data_sigma
-        H_data, g_data = _data_normal(k, tt, nrm, wr, d, rows, one_hot)
+        per = _data_sums(k, tt, nrm, wr, d, rows, one_hot)
         # pair distances (bones and rigid blocks)
         v = x[PAIR_B] - x[PAIR_A]
         ln = np.sqrt(np.einsum("ij,ij->i", v, v))
         u = v * (lw / np.maximum(ln, 1e-9))[:, None]
-        Jp = np.zeros((m, N_FIT, 3))
-        Jp[rows_m, PAIR_B] += u
-        Jp[rows_m, PAIR_A] -= u
-        rows_J.append(Jp.reshape(m, -1))
-        rows_r.append((ln - lengths) * lw)
-        # body parts found in this frame
-        if ti is not None:
-            rows_J.append(Jt)
-            rows_r.append(((x[ti] - tp) / ts[:, None]).ravel())
-        # temporal prior (its rows are the identity: added to H and g directly below)
-        # knees bend backwards only, elbows and knees cannot fold completely, feet point
-        # forward: a few rows, reckoned on Python floats (numpy's call costs dominate for 3-vectors)
-        joint_J, joint_r = _joint_rows(x.tolist(), params)
-        rows_J.append(joint_J)
-        rows_r.append(joint_r)
+        ru = u * ((ln - lengths) * lw)[:, None]
+        uu = (u[:, :, None] * u[:, None, :]).reshape(-1, 1, 9) * _PAIR_SIGN.reshape(1, 4, 9)
+        weights = [per.ravel()[_SRC], np.concatenate([uu.reshape(-1, 36), ru, -ru], 1).ravel()]
+        dst = [fixed_dst]
         # free space: axis samples must project onto the user and not in front of the surface
         if frame is not None:
             s = (1 - FS_T)[:, None] * x[FS_A] + FS_T[:, None] * x[FS_B]
@@ -203,12 +206,22 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
             res = s - target
             active = np.flatnonzero(np.any(res != 0, axis=1))
             if len(active):
-                rows_J.append(fs_J[active].reshape(-1, N_FIT * 3))
-                rows_r.append(res[active].ravel() * fs_w)
-        J = np.concatenate(rows_J)
-        r = np.concatenate(rows_r)
-        H = J.T @ J + H_data
-        g = J.T @ r + g_data
+                dst += [_FS_DST[active].ravel(), _FS_GDST[active].ravel()]
+                weights += [(_FS_VAL[active] * fs_w ** 2).ravel(),
+                            (_FS_GW[active][:, :, None] * (res[active] * fs_w ** 2)[:, None, :]).ravel()]
+        out = np.bincount(np.concatenate(dst), weights=np.concatenate(weights), minlength=_M * _M + _M)
+        H = out[:_M * _M].reshape(_M, _M)
+        g = out[_M * _M:]
+        # body parts found in this frame
+        if diag_t is not None:
+            H.flat[diag_t * (_M + 1)] += w_t
+            g[diag_t] += ((x[ti] - tp) / ts[:, None] ** 2).ravel()
+        # knees bend backwards only, elbows and knees cannot fold completely, feet point
+        # forward: a few rows, reckoned on Python floats (numpy's call costs dominate for 3-vectors)
+        joint_J, joint_r = _joint_rows(x.tolist(), params)
+        H += joint_J.T @ joint_J
+        g += joint_J.T @ joint_r
+        # temporal prior (its rows are the identity)
         if prior is not None:
             w2 = 1.0 / params.temporal_sigma ** 2
             H.flat[_DIAG] += w2
@@ -240,47 +253,47 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
 
 def _joint_rows(xl, params):
     """The knee, fold and foot rows (K, 63) and residuals (K,) at joints xl (21 lists of 3)."""
-    rows, res = [], []
-    lx, ly, lz = _sub(xl[F["HIP_LEFT"]], xl[F["HIP_RIGHT"]])
-    ux, uy, uz = _sub(xl[F["ROOT"]], xl[F["WAIST"]])
-    fwd = _unit((ly * uz - lz * uy, lz * ux - lx * uz, lx * uy - ly * ux))
+    entries, res = [], []                 # per row: (joint, 3-vector, weight) triples
+    hl, hr, root, waist = xl[_HIP_L], xl[_HIP_R], xl[_ROOT], xl[_WAIST]
+    lx, ly, lz = hl[0] - hr[0], hl[1] - hr[1], hl[2] - hr[2]
+    ux, uy, uz = root[0] - waist[0], root[1] - waist[1], root[2] - waist[2]
+    fx, fy, fz = ly * uz - lz * uy, lz * ux - lx * uz, lx * uy - ly * ux
+    n = max(math.sqrt(fx * fx + fy * fy + fz * fz), 1e-9)
+    fwd = (fx / n, fy / n, fz / n)
+    ks = 1.0 / params.knee_sigma
     # knees bend backwards only (forward = the pelvis's facing direction)
     for h, kn, an in KNEES:
-        off = [k - 0.5 * (a + b) for k, a, b in zip(xl[kn], xl[h], xl[an])]
-        g = _dot(fwd, off)                  # > 0: knee bent forward (allowed)
+        a, k, b = xl[h], xl[kn], xl[an]
+        g = (fwd[0] * (k[0] - 0.5 * (a[0] + b[0])) + fwd[1] * (k[1] - 0.5 * (a[1] + b[1]))
+             + fwd[2] * (k[2] - 0.5 * (a[2] + b[2])))        # > 0: knee bent forward (allowed)
         if g < 0:
-            rows.append(((kn, fwd, 1.0 / params.knee_sigma), (h, fwd, -0.5 / params.knee_sigma),
-                         (an, fwd, -0.5 / params.knee_sigma)))
-            res.append(g / params.knee_sigma)
+            entries.append(((kn, fwd, ks), (h, fwd, -0.5 * ks), (an, fwd, -0.5 * ks)))
+            res.append(g * ks)
     # elbows and knees cannot fold completely: a minimum root-to-end distance per limb
     for (ra, mi, en), fold in _FOLDS:
-        v = _sub(xl[en], xl[ra])
-        dist_re = math.sqrt(_dot(v, v))
-        dmin = fold * (math.dist(xl[mi], xl[ra]) + math.dist(xl[en], xl[mi]))
+        r, m, e = xl[ra], xl[mi], xl[en]
+        dist_re = math.dist(e, r)
+        dmin = fold * (math.dist(m, r) + math.dist(e, m))
         if dist_re < dmin:
-            u = [c / max(dist_re, 1e-9) for c in v]
-            rows.append(((en, u, 1.0 / params.knee_sigma), (ra, u, -1.0 / params.knee_sigma)))
-            res.append((dist_re - dmin) / params.knee_sigma)
+            inv = 1.0 / max(dist_re, 1e-9)
+            u = ((e[0] - r[0]) * inv, (e[1] - r[1]) * inv, (e[2] - r[2]) * inv)
+            entries.append(((en, u, ks), (ra, u, -ks)))
+            res.append((dist_re - dmin) * ks)
     # feet point forward, not sideways
-    left = _unit((lx, ly, lz))
+    n = max(math.sqrt(lx * lx + ly * ly + lz * lz), 1e-9)
+    left = (lx / n, ly / n, lz / n)
+    fs = 1.0 / params.foot_sigma
     for an, ft in FEET:
-        rows.append(((ft, left, 1.0 / params.foot_sigma), (an, left, -1.0 / params.foot_sigma)))
-        res.append(_dot(left, _sub(xl[ft], xl[an])) / params.foot_sigma)
-    out = np.zeros((len(rows), N_FIT * 3))
-    for i, row in enumerate(rows):
+        f, a = xl[ft], xl[an]
+        entries.append(((ft, left, fs), (an, left, -fs)))
+        res.append((left[0] * (f[0] - a[0]) + left[1] * (f[1] - a[1]) + left[2] * (f[2] - a[2])) * fs)
+    out = np.zeros((len(entries), N_FIT * 3))
+    flat = out.ravel()
+    cols, vals = [], []
+    for i, row in enumerate(entries):
+        base = i * N_FIT * 3
         for j, vec, w in row:
-            out[i, 3 * j:3 * j + 3] = [c * w for c in vec]
+            cols += (base + 3 * j, base + 3 * j + 1, base + 3 * j + 2)
+            vals += (vec[0] * w, vec[1] * w, vec[2] * w)
+    flat[cols] = vals
     return out, np.array(res)
-
-
-def _sub(a, b):
-    return a[0] - b[0], a[1] - b[1], a[2] - b[2]
-
-
-def _dot(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _unit(v):
-    n = max(math.sqrt(_dot(v, v)), 1e-9)
-    return v[0] / n, v[1] / n, v[2] / n

@@ -18,38 +18,43 @@ class FreeSpace:
             uu, vv = uu[pick], vv[pick]
         self.uv = np.stack([uu, vv], 1).astype(np.float64)
         self._uv2 = np.einsum("ij,ij->i", self.uv, self.uv)
+        self._uv_t = np.ascontiguousarray(self.uv.T)
+        self._z = np.ascontiguousarray(z).ravel()               # looked up by flat pixel index
+        self._on = np.ascontiguousarray(user_mask).ravel()
+        self._radii = (None, None)
 
     def lookup(self, s, radii, tol=0.03):
         """Targets (S, 3) for axis samples s: themselves where allowed, else the nearest allowed point."""
         cam = self.camera
         target = s.copy()
-        r = np.repeat(radii, len(FS_T))
+        if self._radii[0] is not radii:                          # one fit asks with the same radii
+            self._radii = (radii, np.repeat(radii, len(FS_T)))
+        r = self._radii[1]
         sz = s[:, 2]
-        u = cam.cx - cam.fx * s[:, 0] / sz
-        v = cam.cy - cam.fy * s[:, 1] / sz
-        ui = np.rint(u).astype(np.int64)
-        vi = np.rint(v).astype(np.int64)
-        inside = (ui >= 0) & (ui < cam.width) & (vi >= 0) & (vi < cam.height) & (sz > 0.3)
-        if not inside.any() or not len(self.uv):
+        uv = np.empty((len(s), 2))
+        uv[:, 0] = cam.cx - cam.fx * s[:, 0] / sz
+        uv[:, 1] = cam.cy - cam.fy * s[:, 1] / sz
+        ui, vi = np.rint(uv).astype(np.int64).T
+        # (unsigned: a negative index is out of range too)
+        k = np.flatnonzero((ui.view(np.uint64) < cam.width) & (vi.view(np.uint64) < cam.height) & (sz > 0.3))
+        if not len(k) or not len(self.uv):
             return target, None
-        k = np.flatnonzero(inside)
-        zo = self.z[vi[k], ui[k]]
-        on_user = self.mask[vi[k], ui[k]]
+        pix = vi[k] * cam.width + ui[k]
+        zo = self._z[pix]
+        on_user = self._on[pix]
         sk = sz[k]
         # seen through: the pixel shows something well behind the model point and not the user
-        behind = ~on_user & (zo > sk + 0.12)
-        if behind.any():
-            kb = k[behind]
+        kb = k[~on_user & (zo > sk + 0.12)]
+        if len(kb):
             # the nearest silhouette pixel (|uv|^2 - 2 uv.p: the point's own |p|^2 orders nothing)
-            p = np.stack([u[kb], v[kb]], 1)
-            nearest = self.uv[np.argmin(self._uv2[None] - 2.0 * (p @ self.uv.T), 1)]
+            nearest = self.uv[np.argmin(self._uv2[None] - 2.0 * (uv[kb] @ self._uv_t), 1)]
             zb = sz[kb]
             target[kb, 0] = -(nearest[:, 0] - cam.cx) / cam.fx * zb
             target[kb, 1] = -(nearest[:, 1] - cam.cy) / cam.fy * zb
         # in front of the observed surface of the user by more than its radius
         rk = r[k]
         front = on_user & (zo > 0) & (sk - rk < zo - tol) & (sk + rk < zo + 0.3)
-        if front.any():
-            kf = k[front]
-            target[kf, 2] = zo[front] - tol + r[kf]
+        kf = k[front]
+        if len(kf):
+            target[kf, 2] = zo[front] - tol + rk[front]
         return target, None
