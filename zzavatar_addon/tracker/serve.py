@@ -11,7 +11,9 @@ import numpy as np
 from ..core.child import read_message, write_message
 from .worker import track_one
 
-NICE = 10       # the tracker would take a whole core: Blender's UI thread goes first
+# The tracker takes a whole core: at a lower priority the UI thread, waking every 1/60 s,
+# gets a core at once (nice 10 still left it waiting up to 3 ms for one, measured)
+NICE = 19
 
 
 def main():
