@@ -41,8 +41,27 @@ class Graph:
         changed: a list that receives every node whose distance was lowered."""
         d = [FAR] * self.n if dist is None else dist.tolist()
         p = [-1] * self.n if pred is None else pred.tolist()
+        sources = np.atleast_1d(sources)
+        if dist is None and len(sources) > 1:
+            # a source whose neighbours are all sources lowers nothing: it is not queued
+            # (a torso core's inside: the same distances and predecessors, fewer pops)
+            inner = self._inner_sources(sources)
+            for s in sources[inner].tolist():
+                d[s] = 0.0
+            if changed is not None:
+                changed.extend(sources[inner].tolist())
+            sources = sources[~inner]
         self.relax(sources, d, p, limit, changed)
         return np.array(d), np.array(p, np.int64)
+
+    def _inner_sources(self, sources):
+        """(len(sources),) bool: the sources all of whose neighbours are sources."""
+        is_source = np.zeros(self.n, bool)
+        is_source[sources] = True
+        outward = np.zeros(self.n, bool)
+        owner = np.repeat(np.arange(self.n), self.degree)      # each CSR link's first node
+        outward[owner[is_source[owner] & ~is_source[self.dst]]] = True
+        return ~outward[sources]
 
     def relax(self, sources, d, p, limit=FAR, changed=None):
         """dijkstra on distances and predecessors held as Python lists, lowered in place (a
@@ -120,7 +139,9 @@ def min_labels(n, a, b):
         diff = la != lb
         if not diff.any():
             return lab
-        np.minimum.at(lab, np.maximum(la[diff], lb[diff]), np.minimum(la[diff], lb[diff]))
+        # a link whose ends share a label keeps them together from now on: it is dropped
+        a, b, la, lb = a[diff], b[diff], la[diff], lb[diff]
+        np.minimum.at(lab, np.maximum(la, lb), np.minimum(la, lb))
         while True:
             nxt = lab[lab]
             if np.array_equal(nxt, lab):

@@ -241,7 +241,6 @@ def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
     inl = np.abs(d) < 0.05
     support = np.bincount(k[inl], minlength=len(CAP_A))
     stats["inlier_share"] = float(inl.mean()) if n else 0.0
-    stats["rms"] = float(np.sqrt(np.mean(np.minimum(d, 0.1) ** 2))) if n else 1.0
     stats["assign"] = k
     stats["dist"] = d
     if frame is not None:

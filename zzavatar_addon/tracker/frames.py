@@ -16,10 +16,11 @@ def _share(flags, of):
     return float(np.count_nonzero(flags)) / max(int(np.count_nonzero(of)), 1)
 
 
-def to_metres(depth, unit, shape=None):
+def to_metres(depth, unit, shape=None, step=1):
     """Depth (h, w) float32 metres, 0 where there is none, from a frame in `unit`.
 
-    shape: the (h, w) expected, or None for any. Raises ZZError when the frame is empty,
+    shape: the (h, w) expected, or None for any; step: only every step-th pixel of every
+    step-th row is converted (the whole frame is checked). Raises ZZError when the frame is empty,
     not 2-D, of another shape, or holds values that do not fit the unit (millimetres given
     as metres, disparity as millimetres...): the unit is never guessed."""
     if unit not in UNITS:
@@ -33,13 +34,13 @@ def to_metres(depth, unit, shape=None):
     if not (np.issubdtype(d.dtype, np.integer) or np.issubdtype(d.dtype, np.floating)):
         raise ZZError(f"depth values must be numbers, not {d.dtype}")
     if unit == DISPARITY:
-        return _from_disparity(d)
+        return _from_disparity(d, step)
     if unit == MILLIMETRES:
-        return _from_mm(d)
-    return _from_metres(d)
+        return _from_mm(d, step)
+    return _from_metres(d, step)
 
 
-def _from_disparity(d):
+def _from_disparity(d, step):
     if not np.issubdtype(d.dtype, np.integer):
         raise ZZError(f"11-bit disparity comes as integers, not {d.dtype}")
     if d.min() < 0 or d.max() > RAW_NO_VALUE:
@@ -49,10 +50,10 @@ def _from_disparity(d):
     if _share(seen & (d > RAW_FARTHEST), seen) > ODD_SHARE:
         raise ZZError("most values lie beyond the range 11-bit disparity can mean (above "
                       f"{RAW_FARTHEST}): is the frame in millimetres?")
-    return raw_to_metres(d.astype(np.uint16))
+    return raw_to_metres(d[::step, ::step].astype(np.uint16))
 
 
-def _from_mm(d):
+def _from_mm(d, step):
     v = d.astype(np.float32)
     if np.issubdtype(d.dtype, np.floating):
         v = np.nan_to_num(v, nan=0.0, posinf=0.0, neginf=0.0)
@@ -68,11 +69,12 @@ def _from_mm(d):
     if np.issubdtype(d.dtype, np.integer) and _share(d == RAW_NO_VALUE, seen) > ODD_SHARE:
         raise ZZError(f"many pixels hold exactly {RAW_NO_VALUE}, the 11-bit disparity's "
                       "'no value': is the frame raw disparity?")
+    v = v[::step, ::step]
     v[v < NEAREST * 1000] = 0.0
     return v * np.float32(0.001)
 
 
-def _from_metres(d):
+def _from_metres(d, step):
     if not np.issubdtype(d.dtype, np.floating):
         raise ZZError(f"depth in metres comes as floats, not {d.dtype}: is it in millimetres "
                       "or disparity?")
@@ -82,6 +84,7 @@ def _from_metres(d):
     if v.max() > FARTHEST:
         raise ZZError(f"values up to {v.max():.0f} are farther than any depth camera sees "
                       f"({FARTHEST:.0f} m): is the frame in millimetres?")
+    v = np.ascontiguousarray(v[::step, ::step])
     v[v < NEAREST] = 0.0
     return v
 

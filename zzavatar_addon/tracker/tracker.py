@@ -48,10 +48,14 @@ class Tracker:
 
     def process(self, depth, unit, timestamp=0.0, gravity=None):
         """Track one frame; returns a PoseSample per user seen in it, nearest first."""
-        z = to_metres(depth, unit)
+        depth = np.asarray(depth)
+        # only the pixels the scene looks at are converted (the whole frame is checked)
+        step = max(1, depth.shape[1] // self.scene.work_width) if depth.ndim == 2 else 1
+        z = to_metres(depth, unit, step=step)
         cam = self.camera
-        if cam.width % z.shape[1] or cam.width // z.shape[1] * z.shape[0] != cam.height:
-            raise ZZError(f"depth frame of {z.shape[1]}x{z.shape[0]} pixels does not match the "
+        h, w = depth.shape
+        if cam.width % w or cam.width // w * h != cam.height:
+            raise ZZError(f"depth frame of {w}x{h} pixels does not match the "
                           f"camera's {cam.width}x{cam.height} or a subsampling of it")
         view = self.scene.view(z)
         blobs = self.scene.people(view, gravity)
