@@ -232,7 +232,13 @@ class Scene:
                         best, gap = int(b), dmin
                 if best is not None:
                     members[owner[best]].append(int(s))
-        return [np.isin(labels, m) for m in members.values() if m]
+        out = []
+        for m in members.values():
+            if m:
+                chosen = np.zeros(count + 1, bool)      # the last entry for -1 (no component)
+                chosen[m] = True
+                out.append(chosen[labels])
+        return out
 
     def _join_occluded(self, view, lab, on, big, members):
         """Join big components one above the other at the same place and depth: one person cut
