@@ -16,6 +16,9 @@ from pathlib import Path
 PACKAGE = __package__.rpartition(".")[0]          # zzavatar_addon, or bl_ext.user_default.zzavatar
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
 SIZE = struct.Struct("<I")                         # length of the pickled message that follows
+# The couriers in Blender's process (threads passing a child's messages on) run below its UI
+# thread: measured, fewer of its ticks waited for a core (Kinect v1, 4.2: p95 2.4-2.6 -> 1.9-2.0 ms)
+COURIER_NICE = 10
 
 _BOOT = (
     "import importlib, importlib.util, json, sys, types\n"
@@ -42,6 +45,20 @@ def spawn(module, env=None, pass_fds=()):
     return subprocess.Popen([sys.executable, "-c", _BOOT, json.dumps(cfg)], stdin=subprocess.PIPE,
                             stdout=subprocess.PIPE, creationflags=flags, env={**os.environ, **(env or {})},
                             pass_fds=pass_fds)
+
+
+def lower_priority(nice, thread=False):
+    """Lower this process's priority (nice), or with thread=True only the calling thread's
+    (Linux, where nice is per thread; a no-op elsewhere): Blender's UI thread goes first."""
+    try:
+        if thread:
+            import threading
+            if sys.platform.startswith("linux"):
+                os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), nice)
+        elif hasattr(os, "nice"):
+            os.nice(nice)
+    except OSError:
+        pass        # not permitted here: the default priority is no error
 
 
 def read_message(stream):

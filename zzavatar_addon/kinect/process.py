@@ -138,6 +138,7 @@ class KinectProcess(KinectSource):
 
     def _courier(self):
         """Read the child's frames into the queue, and its state; start another if it ends."""
+        children.lower_priority(children.COURIER_NICE, thread=True)
         child = self._child
         while not self._stop.is_set():
             try:

@@ -10,17 +10,21 @@ import time
 
 import numpy as np
 
-from ..core.child import SIZE, receive, send
+from ..core.child import SIZE, lower_priority, receive, send
 from ..core.errors import ZZError
 from .source import KinectSource
 
 STATE_EVERY = 0.1       # s: the device's state and counters are sent at most this often
+# Below Blender's UI thread (measured: fewer ticks kept waiting for a core), and the USB
+# transfers in flight cover 64 ms, far more than this process waits for one
+NICE = 10
 
 
 def main():
     inp, out = sys.stdin.buffer, sys.stdout.buffer
     sys.stdout = sys.stderr          # a stray print must not corrupt the frames
     cfg = receive(inp)
+    lower_priority(NICE)
     source = _source(cfg)
     try:
         source.start()

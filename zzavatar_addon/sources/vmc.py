@@ -199,6 +199,7 @@ class VmcSource(PoseSource):
 
     def _courier(self):
         """Read the child's batches into the queue; if the child ends, read the socket here."""
+        children.lower_priority(children.COURIER_NICE, thread=True)
         child = self._child
         try:
             kind, payload = children.receive(child.stdout)

@@ -1,14 +1,13 @@
 """The tracker process's main loop (started by tracker/process.py): frames in on stdin,
 skeletons out on stdout, each frame's errors sent back rather than ending the process."""
 
-import os
 import pickle
 import sys
 import time
 
 import numpy as np
 
-from ..core.child import read_message, write_message
+from ..core.child import lower_priority, read_message, write_message
 from .worker import track_one
 
 # The tracker takes a whole core: at a lower priority the UI thread, waking every 1/60 s,
@@ -20,8 +19,7 @@ def main():
     inp, out = sys.stdin.buffer, sys.stdout.buffer
     sys.stdout = sys.stderr          # a stray print must not corrupt the replies
     tracker, unit = pickle.loads(read_message(inp))
-    if hasattr(os, "nice"):
-        os.nice(NICE)
+    lower_priority(NICE)
     _reply(out, "ready", None)
     while True:
         try:

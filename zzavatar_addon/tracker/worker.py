@@ -6,6 +6,7 @@ import threading
 import time
 import traceback
 
+from ..core.child import COURIER_NICE, lower_priority
 from ..core.errors import ZZError
 from ..core.queues import drain, put_newest
 
@@ -72,6 +73,7 @@ class TrackerWorker:
         return [s for samples in drain(self.results) for s in samples]
 
     def _run(self):
+        lower_priority(COURIER_NICE, thread=True)
         while True:
             with self._cond:
                 while self._slot is None and not self._stop:

@@ -2,13 +2,12 @@
 the socket Blender bound and sends back batches of finished samples with the counts; it ends
 when its stdin closes."""
 
-import os
 import socket
 import sys
 import threading
 import time
 
-from ..core.child import receive, send
+from ..core.child import lower_priority, receive, send
 from .listen import PARSERS, Listener
 
 COUNTS_EVERY = 0.01     # s: counts alone (no frame) are sent at most this often
@@ -19,8 +18,7 @@ def main():
     inp, out = sys.stdin.buffer, sys.stdout.buffer
     sys.stdout = sys.stderr          # a stray print must not corrupt the replies
     cfg = receive(inp)
-    if hasattr(os, "nice"):
-        os.nice(NICE)
+    lower_priority(NICE)
     sock = socket.fromshare(cfg["share"]) if "share" in cfg else socket.socket(fileno=cfg["fd"])
     listener = Listener(sock, time.monotonic, cfg["user_id"], cfg["max_rate"], PARSERS[cfg["protocol"]]())
     stop = threading.Event()
