@@ -145,7 +145,7 @@ def test_facing_yaw_plain_floats_match_numpy():
 class GeneralEuro(OneEuroPositions):
     """One Euro positions without the all-seen shortcut."""
 
-    def _filter_all(self, sample, x, smin):
+    def _filter_all(self, sample, x, smin, ok=None):
         self._x_finite = False
         try:
             return self.filter(sample)
@@ -153,7 +153,7 @@ class GeneralEuro(OneEuroPositions):
             self._x_finite = bool(np.isfinite(self.x).all())
 
 
-@pytest.mark.parametrize("which", ["kinect_v2", "sample_take"])
+@pytest.mark.parametrize("which", ["kinect_v2", "sample_take", "some_unseen"])
 def test_one_euro_positions_all_seen_shortcut_matches(which, monkeypatch):
     if which == "kinect_v2":
         samples = read_kinect_csv(shared_file("kinect_v2", "labanotation_joints.csv")).samples()
@@ -162,6 +162,13 @@ def test_one_euro_positions_all_seen_shortcut_matches(which, monkeypatch):
         from ..conftest import SAMPLES
         take = read_take(SAMPLES / "takes" / "sample_take.zztake")
         samples = [PoseSample(t, p, s) for t, p, s in zip(take.timestamps, take.positions, take.states)]
+    if which == "some_unseen":        # the feet not tracked in runs of frames, a hand's position lost
+        from zzavatar_addon.core.skeleton import INDEX
+        for k, s in enumerate(samples):
+            if k % 7 < 3:
+                s.states[[INDEX["FOOT_LEFT"], INDEX["FOOT_RIGHT"]]] = 0
+            if k % 11 == 5:
+                s.positions[INDEX["HAND_LEFT"]] = np.nan
     fast, slow = OneEuroPositions(1.0, 0.5), GeneralEuro(1.0, 0.5)
     shortcut = []
     orig = OneEuroPositions._filter_all
@@ -172,7 +179,7 @@ def test_one_euro_positions_all_seen_shortcut_matches(which, monkeypatch):
         assert np.array_equal(np.isnan(a.positions), np.isnan(b.positions))
         ok = np.isfinite(a.positions)
         assert np.abs(a.positions[ok] - b.positions[ok]).max() < 1e-12
-    if which == "sample_take":
+    if which != "kinect_v2":
         assert len(shortcut) > len(samples) // 2
 
 

@@ -14,6 +14,7 @@ from .solver_plan import FastPlan
 _min, _sum = np.minimum.reduce, np.add.reduce      # ndarray.min, .sum without their Python-level wrappers
 
 MAX_PLANS = 16                  # plans kept per solver; one more clears them all
+MAX_HELD = 64                   # patterns of joints seen whose held bones are remembered
 PENDING_PATTERNS = 2            # patterns of joints not seen remembered until they repeat (see PlanCache)
 
 
@@ -28,6 +29,7 @@ class PlanCache:
     def __init__(self):
         self._plans = {}
         self._pending = ()
+        self.held = {}      # (plan key, joints seen) -> each solver's held bones (see solve_many)
 
     def __deepcopy__(self, memo):
         return PlanCache()      # a copied solver builds plans of its own (a plan's buffers are its alone)
@@ -48,6 +50,7 @@ class PlanCache:
         if plan is None and (not held or self._due(key)):
             if len(self._plans) > MAX_PLANS:
                 self._plans.clear()
+                self.held.clear()
             plan = self._plans[key] = build()
         return plan
 
@@ -98,7 +101,14 @@ def solve_many(solvers, samples):
                               and (states.take(plan.need) >= plan.need_min).all())):
                     # some joints not seen: the bones they observe are held, in a plan of their own
                     held_rows = rows()
-                    held = [s.held_bones(positions, states, r) for s, r in zip(solvers, held_rows)]
+                    seen = (key, ((states >= owner.min_state) & np.isfinite(positions).all(-1)).tobytes())
+                    memo = owner.plans.held
+                    held = memo.get(seen) if all(s.min_state == owner.min_state for s in solvers) else None
+                    if held is None:
+                        held = [s.held_bones(positions, states, r) for s, r in zip(solvers, held_rows)]
+                        if len(memo) >= MAX_HELD:
+                            memo.clear()
+                        memo[seen] = held
                     plan = None if any(h is None for h in held) else owner.plans.get(
                         (*key, *(h.tobytes() for h in held)),
                         lambda: FastPlan(solvers, held_rows, row_count, held), held=True)

@@ -74,8 +74,10 @@ class OneEuroPositions(_Euro):
         x = sample.positions
         states = sample.states
         smin = int(_min(states))
-        if smin > 0 and self.x is not None and self._x_finite and math.isfinite(_sum(x, None)):
-            return self._filter_all(sample, x, smin)
+        if self.x is not None and self._x_finite:
+            if smin > 0 and math.isfinite(_sum(x, None)):
+                return self._filter_all(sample, x, smin)
+            return self._filter_all(sample, x, smin, (states > 0) & np.isfinite(x).all(-1))
         ok = (states > 0) & np.isfinite(x).all(-1)
         if self.x is None:
             self.x = np.where(ok[:, None], x, np.nan)
@@ -104,12 +106,13 @@ class OneEuroPositions(_Euro):
         return sample.copy(positions=out.copy())
 
 
-    def _filter_all(self, sample, x, smin):
-        """filter() when every joint is seen now and was before (the same arithmetic, with
-        the scalar factors folded: fewer numpy calls on these small arrays)."""
+    def _filter_all(self, sample, x, smin, ok=None):
+        """filter() when every joint was seen before, and every one is now (ok None) or those
+        in `ok` (the others keep their output and speed): the same arithmetic, with the
+        scalar factors folded (fewer numpy calls on these small arrays)."""
         dt = self._dt(sample.timestamp)
         prev = self.x
-        delta = x - prev
+        delta = x - prev if ok is None else np.where(ok[:, None], x - prev, 0.0)
         ad = alpha(self.d_cutoff, dt)
         dx = np.sqrt(_vdot(delta, delta))
         dx *= ad / dt
@@ -117,12 +120,12 @@ class OneEuroPositions(_Euro):
         k = 2.0 * math.pi * dt      # alpha(fc) = k fc / (k fc + 1), fc = min_cutoff + beta dx
         r = dx * (k * self.beta)
         r += k * self.min_cutoff
-        if smin == 1:
+        if smin == 1 or ok is not None:
             r = np.where(sample.states == 1, r * self.inferred_scale, r)
         a = r / (r + 1.0)
         out = delta * a[:, None]
         out += prev
-        self.dx = dx
+        self.dx = dx if ok is None else np.where(ok, dx, self.dx)
         self.x = out
         self.t = sample.timestamp
         self.last_output = out
