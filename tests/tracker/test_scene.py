@@ -82,3 +82,41 @@ def test_a_person_standing_still_is_never_learnt_as_background():
     for k in range(100):                                   # the same frame, over 3 s
         out = tr.process(raw[::2, ::2], "disparity", k / 30)
         assert len(out) == 1
+
+
+def test_a_group_without_a_person_is_analysed_again_only_when_it_changes(monkeypatch):
+    """The real PCL room: its walls and furniture, found to hold no person, are passed over
+    while they stay the same, analysed again after NO_PERSON_KEPT frames or at once when they
+    change; the skeletons are those of analysing every group every frame."""
+    from zzavatar_addon.evaluation.real_depth import read_depth
+    from zzavatar_addon.tracker import scene as scene_module
+
+    from ..conftest import shared_file
+    depth, unit = read_depth(shared_file("kinect_v1", "pcl_person_head_shoulders.pcd"))
+    frame = depth[::2, ::2]
+    moved = np.roll(frame, 6, axis=1)
+    frames = [frame] * 8 + [moved] + [moved] * (scene_module.NO_PERSON_KEPT + 2)
+
+    def run(kept):
+        monkeypatch.setattr(scene_module, "NO_PERSON_KEPT", kept)
+        splits, counts, out = [], [], []
+        real = Scene._split
+        monkeypatch.setattr(Scene, "_split", lambda self, view, mask: (splits.append(1), real(self, view, mask))[1])
+        tracker = Tracker()
+        for k, f in enumerate(frames):
+            before = len(splits)
+            out.append([(s.user_id, s.positions.copy(), s.states.copy()) for s in tracker.process(f, unit, k / 30)])
+            counts.append(len(splits) - before)
+        monkeypatch.setattr(Scene, "_split", real)
+        return counts, out
+
+    counts, got = run(15)
+    every, expected = run(0)
+    assert counts[0] == every[0] and max(counts[1:8]) < every[0]    # the room passed over once seen
+    assert counts[8] == every[8]                                   # moved: everything analysed again
+    assert max(counts[9:8 + 15]) < every[8] and counts[8 + 15] == every[8 + 15]   # and again after 15 frames
+    assert len(got) == len(expected)
+    for a, b in zip(got, expected):
+        assert [u for u, _, _ in a] == [u for u, _, _ in b]
+        for (_, pa, sa), (_, pb, sb) in zip(a, b):
+            assert np.array_equal(sa, sb) and np.allclose(pa, pb, equal_nan=True, atol=0)

@@ -26,6 +26,8 @@ TORSO_SHARE, TORSO_APART = 0.15, 0.3  # another torso: this share of the largest
 TORSO_WIDTH = 0.75          # m: a torso's core is never wider (a wall's, a sofa's is)
 TORSO_AREA = 0.004          # m^2 of torso core: a person's torso (a head's core is far smaller)
 PERSON_HEIGHT = (0.25, 2.4) # m: the vertical extent of a person's visible part
+NO_PERSON_KEPT = 15         # frames a group that held no person is passed over while it stays the same:
+SAME_GROUP = (0.03, 2, 0.03)  # its pixel count within 3 %, its box within 2 pixels, its median depth within 3 cm
 BELOW_FLOOR, BELOW_SHARE = 0.08, 0.02   # a floor has under 2 % of the points 8 cm below it
 STANDS = 0.15               # m: a foot this near the floor stands on it
 HEAD_CROWN = 0.03           # m from the head's last geodesic band to the top of the head
@@ -106,12 +108,14 @@ class Scene:
         self.learn_background = learn_background
         self.background = None
         self._rays = None
+        self._no_person = []    # (signature, frame last analysed) of the last frame's groups without a person
 
     def reset(self):
         """Forget the floor and the background."""
         self.floor = None
         self.background = None
         self.frames = 0
+        self._no_person = []
 
     # ------------------------------------------------------------------ the grid
     def view(self, z):
@@ -177,13 +181,22 @@ class Scene:
         focal = view.camera.fx
         labels, count = label_components(fg, view.points, max_link(view.z, focal))
         groups = self._groups(view, labels, count)
-        blobs = []
-        for k, mask in enumerate(groups):
-            for b in self._split(view, mask):
-                b.group = k
-                blobs.append(b)
         up, lat = body_axes(self.up())
-        blobs = [b for b in blobs if self._person_like(b, up, lat)]
+        blobs = []
+        before, self._no_person = self._no_person, []
+        for k, mask in enumerate(groups):
+            # A wall or a sofa is analysed again only when it changes, or after NO_PERSON_KEPT frames
+            sig = _signature(view, mask)
+            last = next((at for old, at in before if _same_group(sig, old)), None)
+            if last is not None and self.frames - last < NO_PERSON_KEPT:
+                self._no_person.append((sig, last))
+                continue
+            found = [b for b in self._split(view, mask) if self._person_like(b, up, lat)]
+            for b in found:
+                b.group = k
+            blobs += found
+            if not found:
+                self._no_person.append((sig, self.frames))
         blobs.sort(key=lambda b: b.centre[2])
         return blobs
 
@@ -418,6 +431,18 @@ class Scene:
         learn = (self._count >= stable_frames) & ~m
         upd = learn & (z > self.background)
         self.background[upd] = z[upd]
+
+
+def _signature(view, mask):
+    """A group's pixel count, pixel box and median depth."""
+    ys, xs = np.nonzero(mask)
+    return len(ys), ys.min(), ys.max(), xs.min(), xs.max(), float(np.median(view.z[ys, xs]))
+
+
+def _same_group(a, b):
+    share, pixels, depth = SAME_GROUP
+    return (abs(a[0] - b[0]) <= share * b[0] and max(abs(a[k] - b[k]) for k in (1, 2, 3, 4)) <= pixels
+            and abs(a[5] - b[5]) <= depth)
 
 
 def box_gap(lo_a, hi_a, lo_b, hi_b):
