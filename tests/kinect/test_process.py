@@ -59,8 +59,9 @@ def test_the_emulated_devices_frames_arrive_intact_from_another_process():
                 seen.append(f.depth.copy())
             return len(seen) >= 4
         assert _until(kinect, three_new)
-        assert kinect.registration is not None and kinect.mm_table is not None
-        assert kinect.serial and kinect.frames_received >= 4 and kinect.frames_dropped == 0
+        assert kinect.registration is not None and kinect.mm_table is not None and kinect.serial
+        assert _until(kinect, lambda: kinect.frames_received >= 4)    # counts come every STATE_EVERY s
+        assert kinect.frames_dropped == 0
         assert kinect.latest.rgb is None and kinect.video_undecoded >= 1     # colour not asked for
     finally:
         kinect.stop()
