@@ -98,6 +98,15 @@ def end(child, wait=0.5):
         return child.wait()
 
 
+def finish(child, wait=0.5):
+    """End a child for good: its input closed (which ends it), killed if it lingers past
+    `wait` s, its output closed; returns its exit code."""
+    close(child.stdin)
+    code = end(child, wait)
+    close(child.stdout)
+    return code
+
+
 def close(stream):
     try:
         stream.close()

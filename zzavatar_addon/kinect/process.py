@@ -37,7 +37,6 @@ class KinectProcess(KinectSource):
         self.pid = None
         self.restarts = 0
         self._told = {}                 # the child's counters as it last told them
-        self.child_overflows = 0        # frames the child's own queue dropped (Blender's: queue_overflows)
         self._write_lock = threading.Lock()
 
     @property
@@ -76,8 +75,6 @@ class KinectProcess(KinectSource):
         self._stop.clear()
         try:
             child, ready = self._spawn()
-        except ZZError:
-            raise
         except CHILD_ERRORS as exc:
             self.in_process = f"the Kinect process could not start ({exc}): reading the device in a thread"
             super().start()
@@ -99,7 +96,7 @@ class KinectProcess(KinectSource):
         if thread is not None:
             thread.join(timeout=5)
         if child is not None:
-            _end(child)
+            children.finish(child)
         self._child = None
         self._status = "stopped"
 
@@ -112,13 +109,13 @@ class KinectProcess(KinectSource):
                                         "options": self.options, "decode_video": self._decode})
             kind, payload = children.receive(child.stdout)
         except BaseException:
-            _end(child)
+            children.finish(child)
             raise
         if kind == "error":
-            _end(child)
+            children.finish(child)
             raise ZZError(payload)
         if kind != "ready":
-            _end(child)
+            children.finish(child)
             raise RuntimeError(f"the Kinect process said {kind!r}")
         self.pid = child.pid
         return child, payload
@@ -146,7 +143,7 @@ class KinectProcess(KinectSource):
             except CHILD_ERRORS as exc:
                 if self._stop.is_set():
                     return
-                code = _end(child)
+                code = children.finish(child)
                 self._child = None
                 self._done_counts[0] += self._told.get("received", 0)
                 self._done_counts[1] += self._told.get("lost", 0)
@@ -163,7 +160,7 @@ class KinectProcess(KinectSource):
                     self.last_error = f"{exc} (trying again)"
                     continue
                 if self._stop.is_set():
-                    _end(child)
+                    children.finish(child)
                     return
                 self.restarts += 1
                 self._take_ready(ready)
@@ -189,11 +186,3 @@ class KinectProcess(KinectSource):
         self.last_error, self.close_error = state["last_error"], state["close_error"]
         self.reconnects, self.video_undecoded = state["reconnects"], state["video_undecoded"]
         self.tilt_state, self._accel = state["tilt_state"], state["accel"]
-        self.child_overflows = state["queue_overflows"]
-
-
-def _end(child):
-    children.close(child.stdin)
-    code = children.end(child)
-    children.close(child.stdout)
-    return code

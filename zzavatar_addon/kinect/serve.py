@@ -1,6 +1,7 @@
 """The Kinect process's main loop (started by kinect/process.py): it opens the device (through
-the backend Blender's side names, the emulator's for one) and streams its frames and state to Blender over stdout; "video" messages on stdin
-turn colour decoding on and off, and it ends when its stdin closes."""
+the backend Blender's side names, the emulator's for one) and streams its frames and state to
+Blender over stdout; "video" messages on stdin turn colour decoding on and off, and it ends
+when its stdin closes."""
 
 import pickle
 import queue
@@ -87,5 +88,5 @@ def _state(source):
     received, lost = source.frames_received, source.frames_dropped
     return {"status": source.status, "last_error": source.last_error, "close_error": source.close_error,
             "reconnects": source.reconnects, "video_undecoded": source.video_undecoded,
-            "queue_overflows": source.queue_overflows, "received": received, "lost": lost,
+            "received": received, "lost": lost,
             "tilt_state": source.tilt_state, "accel": source._accel}

@@ -1,15 +1,14 @@
 """A Kinect v1 as a pose source: depth and colour from the USB driver, skeletons from the tracker.
 
 Device I/O runs in a process of its own (kinect/process.py; or the driver's own thread,
-kinect/source.py) and tracking in a process of
-its own (tracker/process.py; or a thread, tracker/worker.py): `refresh()`, on the UI thread,
+kinect/source.py) and tracking in another (tracker/process.py; or a thread,
+tracker/worker.py): `refresh()`, on the UI thread,
 only drains the driver's queue, hands the newest depth frame to the tracker and takes the
 skeletons it finished, one stream of PoseSamples per person (user ids from 1, the nearest person first). Without a
 tracker the source streams depth and colour only (for the viewport background).
 """
 
 import time
-
 
 from ..tracker.frames import DISPARITY
 from ..tracker.process import TrackerProcess

@@ -166,7 +166,7 @@ class VmcSource(PoseSource):
                 cfg["fd"] = self._sock.fileno()
             children.send(child.stdin, cfg)
         except OSError as exc:
-            self._end_child(child)
+            children.finish(child)
             return f"the receiver process could not start ({exc}): receiving in a thread"
         self._child, self.pid = child, child.pid
         return ""
@@ -181,7 +181,7 @@ class VmcSource(PoseSource):
         if thread is not None:
             thread.join(timeout=5.0)
         if child is not None:
-            self._end_child(child)
+            children.finish(child)
         self._child = None
         sock, self._sock = self._sock, None
         if sock is not None:
@@ -190,12 +190,6 @@ class VmcSource(PoseSource):
         if not self.status.startswith("error"):
             self.status = "stopped"
         drain(self.queue)
-
-    @staticmethod
-    def _end_child(child):
-        children.close(child.stdin)
-        children.end(child)
-        children.close(child.stdout)
 
     def _courier(self):
         """Read the child's batches into the queue; if the child ends, read the socket here."""

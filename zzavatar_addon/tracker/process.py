@@ -8,7 +8,7 @@ newer frames replace the one waiting, as in the thread."""
 import pickle
 import time
 
-from ..core.child import SIZE, close as _close, end as _end, receive as _read_reply, spawn, write_message
+from ..core.child import SIZE, close as _close, end as _end, finish, receive as _read_reply, spawn, write_message
 from .worker import TrackerWorker
 
 # numpy's BLAS splits even the fit's 250x63 products over threads: on two cores shared with
@@ -43,8 +43,7 @@ class TrackerProcess(TrackerWorker):
             _close(child.stdin)
         super().stop(timeout)
         if child is not None:
-            _end(child, timeout)
-            _close(child.stdout)
+            finish(child, timeout)
         self._child = None
 
     def _track(self, depth, timestamp):
