@@ -88,21 +88,45 @@ class BodyShape:
 _SIDES = ("LEFT", "RIGHT")
 _WRISTS = np.array([INDEX[f"WRIST_{s}"] for s in _SIDES])
 _TIPS = np.array([INDEX[f"INDEX_{s}"] for s in _SIDES])
-_FOLLOW = np.array([[INDEX[f"HAND_{s}"], INDEX[f"THUMB_{s}"]] for s in _SIDES])   # (2 sides, 2)
+_HANDS = np.array([INDEX[f"HAND_{s}"] for s in _SIDES])
+_THUMBS = [INDEX[f"THUMB_{s}"] for s in _SIDES]
 _REST_DIR = REST[_TIPS] - REST[_WRISTS]
 _REST_LEN = np.linalg.norm(_REST_DIR, axis=1)
-_REST_OFF = REST[_FOLLOW] - REST[_WRISTS][:, None]
+# per side: the rest hand direction (unit), the thumb's rest offset from the wrist over the
+# rest hand length, and the axis of a half turn about that direction
+_THUMB_REST = []
+for _s, (_t, _w) in enumerate(zip(_THUMBS, _WRISTS)):
+    _a = _REST_DIR[_s] / _REST_LEN[_s]
+    _o = np.cross(_a, [1.0, 0.0, 0.0] if abs(_a[0]) < 0.9 else [0.0, 1.0, 0.0])
+    _THUMB_REST.append((_a.tolist(), ((REST[_t] - REST[_w]) / _REST_LEN[_s]).tolist(),
+                        (_o / np.linalg.norm(_o)).tolist()))
+
+
+def _turned(a, v, b, half):
+    """v turned by the shortest arc from unit a to unit b (half: the axis of a half turn)."""
+    wx, wy, wz = a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
+    c = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    if wx * wx + wy * wy + wz * wz <= 1e-18 and c < 0:
+        k = half[0] * v[0] + half[1] * v[1] + half[2] * v[2]
+        return [2 * k * half[i] - v[i] for i in range(3)]
+    f = (wx * v[0] + wy * v[1] + wz * v[2]) / (1.0 + c)
+    return [c * v[0] + wy * v[2] - wz * v[1] + f * wx, c * v[1] + wz * v[0] - wx * v[2] + f * wy,
+            c * v[2] + wx * v[1] - wy * v[0] + f * wz]
 
 
 def full_skeleton(x):
     """All 25 joints (25, 3) from the fitted joints (21, 3): hand and thumb follow the hand bone."""
-    from .rotations import swing
     out = np.zeros((len(JOINTS), 3))
     out[FIT_INDEX] = x
     wrist, cur = out[_WRISTS], out[_TIPS] - out[_WRISTS]
-    k = np.linalg.norm(cur, axis=1) / _REST_LEN
-    r = swing(_REST_DIR, cur)                                # both sides at once
-    out[_FOLLOW] = wrist[:, None] + k[:, None, None] * np.einsum("sij,snj->sni", r, _REST_OFF)
     # the hand joint at the palm's centre (the template's sits almost on the wrist)
-    out[_FOLLOW[:, 0]] = wrist + PALM * cur
+    out[_HANDS] = wrist + PALM * cur
+    # the thumb turned with the hand bone, scaled with its length (Python floats: two 3-vectors)
+    for (a, off, half), t, w, d in zip(_THUMB_REST, _THUMBS, wrist.tolist(), cur.tolist()):
+        n = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) ** 0.5
+        if n > 1e-12:
+            r = _turned(a, off, [d[0] / n, d[1] / n, d[2] / n], half)
+            out[t] = [w[0] + n * r[0], w[1] + n * r[1], w[2] + n * r[2]]
+        else:
+            out[t] = w
     return out

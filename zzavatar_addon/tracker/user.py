@@ -52,6 +52,7 @@ REPAIR_POINTS = 15          # unexplained points (of MAX_POINTS) within an arm's
 REDETECT = 0.2              # m: a limb found this far from where it was predicted is also fitted there
 CHAINS = tuple(np.array([F[f"{j}_{s}"] for j in names]) for s in ("LEFT", "RIGHT")
                for names in (("SHOULDER", "ELBOW", "WRIST", "INDEX"), ("HIP", "KNEE", "ANKLE", "FOOT")))
+_CAP_AB = np.concatenate([CAP_A, CAP_B])
 SIGMAS = np.array([_sigma(n) for n in FIT_NAMES])
 TRACK_SIGMAS = np.array([_TRACKED_PARTS.get(_KIND.get(n.split("_")[0], "torso"), np.inf)
                          if n != "NECK" else np.inf for n in FIT_NAMES])
@@ -296,9 +297,7 @@ class User:
             self.shape.lengths = np.where(cap_seen | ~PAIR_IS_BONE, lengths, rest)
 
     def _seen(self, support):
-        joint_support = np.zeros(len(F))
-        np.add.at(joint_support, CAP_A, support)
-        np.add.at(joint_support, CAP_B, support)
+        joint_support = np.bincount(_CAP_AB, np.concatenate([support, support]), len(F))
         return joint_support >= SUPPORTED
 
     def sample(self, timestamp, camera):
