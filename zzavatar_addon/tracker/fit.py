@@ -1,10 +1,12 @@
 """Gauss-Newton fit of the capsule body to the user's points, started from a predicted pose."""
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from .body import CAP_A, CAP_B, F, PAIR_A, PAIR_B, PAIR_KIND
+from .freespace import Pulls
 
 N_FIT = len(F)
 _HIP_L, _HIP_R, _ROOT, _WAIST = F["HIP_LEFT"], F["HIP_RIGHT"], F["ROOT"], F["WAIST"]
@@ -19,32 +21,36 @@ FS_B = np.repeat(CAP_B, len(_T))
 FS_T = np.tile(_T, len(CAP_A))
 
 
-def closest_on_capsules(q, x, qq=None, work=None, q1=None):
-    """Per point: parameter t (C, N) of the closest point on every capsule axis, and the
-    distances (C, N) to those axes (by matrix products: no (C, N, 3) temporaries; capsules
-    first, so that each capsule's row is one contiguous run for numpy's loops).
-    qq: the points' squared norms (N,), when the caller has them; work: a (4 C, N) array to
-    compute in (the results are views of it), so that a fit's iterations allocate nothing;
-    q1: the points as (4, N) rows x, y, z, 1, when the caller has them."""
+def closest_on_capsules(q, x):
+    """Per point of q (N, 3): parameter t (C, N) of the closest point on every capsule axis
+    of joints x (21, 3), and the distances (C, N) to those axes."""
+    q1 = np.vstack([q.T, np.ones(len(q))])
+    return _closest_many(q1, np.einsum("ij,ij->i", q, q), x[None], [slice(None)], None,
+                         np.empty((4 * len(CAP_A), len(q))))
+
+
+def _closest_many(q1, qq, x, cols, fit_of, work):
+    """closest_on_capsules for B fits' points side by side: points as (4, T) rows x, y, z, 1,
+    their squared norms (T,), joints (B, 21, 3), each fit's columns (slices) and the fit of
+    every point (T,) (None for one fit); work: a (4 C, T) array the results are views of (by
+    matrix products: no (C, T, 3) temporaries; capsules first, so that each capsule's row is
+    one contiguous run for numpy's loops; a fit's iterations allocate nothing)."""
     c = len(CAP_A)
-    if work is None:
-        work = np.empty((4 * c, len(q)))
-    if q1 is None:
-        q1 = np.vstack([q.T, np.ones(len(q))])
-    if qq is None:
-        qq = np.einsum("ij,ij->i", q, q)
-    a = x[CAP_A]
-    ab = x[CAP_B] - a
+    a = x[:, CAP_A]
+    ab = x[:, CAP_B] - a
     # one product gives (q - a) . ab and |q - a|^2 - |q|^2 = -2 a . q + |a|^2
-    coef = np.empty((2 * c, 4))
-    coef[:c, :3] = ab
-    coef[c:, :3] = a
-    prods = coef[:, :3] * np.concatenate([a, a])            # a . ab, |a|^2 by rows
-    coef[:c, 3] = -prods[:c].sum(1)
-    coef[c:, 3] = prods[c:].sum(1)
-    coef[c:, :3] *= -2.0
-    ab2 = np.maximum((ab * ab).sum(1), 1e-12)[:, None]
-    prod = np.matmul(coef, q1, out=work[:2 * c])
+    coef = np.empty((len(x), 2 * c, 4))
+    coef[:, :c, :3] = ab
+    coef[:, c:, :3] = a
+    prods = coef[:, :, :3] * np.concatenate([a, a], 1)       # a . ab, |a|^2 by rows
+    coef[:, :c, 3] = -prods[:, :c].sum(2)
+    coef[:, c:, 3] = prods[:, c:].sum(2)
+    coef[:, c:, :3] *= -2.0
+    ab2 = np.maximum((ab * ab).sum(2), 1e-12).T              # (C, B)
+    ab2 = ab2[:, fit_of] if fit_of is not None else ab2
+    prod = work[:2 * c]
+    for b, col in enumerate(cols):
+        np.matmul(coef[b], q1[:, col], out=prod[:, col])
     qab = prod[:c]
     t = np.divide(qab, ab2, out=work[2 * c:3 * c])
     np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)     # np.clip's wrapper costs more
@@ -109,21 +115,21 @@ _FS_GDST = _M * _M + np.stack([3 * FS_A[:, None] + _R3, 3 * FS_B[:, None] + _R3]
 _FS_GW = np.stack([1 - FS_T, FS_T], 1)                                      # (S, 2)
 
 
-def _data_sums(k, t, nrm, w, d, rows, one_hot):
-    """The data rows' share of the normal equations (J^T J, J^T r), summed per capsule (24, C),
-    for _SRC and _DST to scatter: a point's row holds -w (1 - t) n at the capsule's first joint
-    and -w t n at its second (nrm: the normals as (3, N); rows (24, N) and one_hot (N, C)
-    zeros: work arrays)."""
+def _data_sums(k, t, nrm, w, d, rows, one_hot, cols):
+    """The data rows' share of the normal equations (J^T J, J^T r), summed per fit and capsule
+    (B, 24, C), for _SRC and _DST to scatter: a point's row holds -w (1 - t) n at the capsule's
+    first joint and -w t n at its second (nrm: the normals as (3, T); rows (24, T) and one_hot
+    (T, C) zeros: work arrays; cols: each fit's columns)."""
     n = len(k)
     ww = w * w
-    o = nrm[_I6] * nrm[_J6]                                 # (6, N): n n^T's distinct entries
+    o = nrm[_I6] * nrm[_J6]                                 # (6, T): n n^T's distinct entries
     o *= ww
     s = 1.0 - t
     np.multiply(np.stack([s * s, s * t, t * t])[:, None], o[None], out=rows[:18].reshape(3, 6, n))
     np.multiply((np.stack([s, t]) * (-ww * d))[:, None], nrm[None], out=rows[18:].reshape(2, 3, n))
     ar = np.arange(n)
     one_hot[ar, k] = 1.0
-    per = rows @ one_hot
+    per = np.stack([rows[:, col] @ one_hot[col] for col in cols])
     one_hot[ar, k] = 0.0
     return per
 
@@ -144,110 +150,149 @@ class FitParams:
     damping = 1e-3
 
 
-def fit_pose(x0, q, shape, prior, params=FitParams, frame=None, iterations=None,
-             length_scale=1.0, targets=None):
-    """Refine joints x0 (21, 3) to the points q (N, 3); returns joints, per-capsule support, stats.
+@dataclass
+class FitJob:
+    """One fit: start joints x0 (21, 3), points q (N, 3), the user's BodyShape, predicted joints
+    (21, 3) or None, a FreeSpace (silhouette lookup) or None, the bone-length sigma factor and
+    (joint indices (K,), positions (K, 3), sigmas (K,) m) the joints are drawn to (the body parts
+    found in this frame), or None."""
 
-    frame: a FreeSpace (silhouette lookup) or None; prior: predicted joints (21, 3) or None;
-    targets: (joint indices (K,), positions (K, 3), sigmas (K,) m) the joints are drawn to
-    (the body parts found in this frame), or None."""
-    x = x0.copy()
+    x0: np.ndarray
+    q: np.ndarray
+    shape: object
+    prior: np.ndarray = None
+    frame: object = None
+    length_scale: float = 1.0
+    targets: tuple = None
+
+
+def fit_many(jobs, params=FitParams, iterations=None):
+    """Gauss-Newton fits of the capsule body to points, each from its start joints, several at
+    once (the users of a frame share numpy's per-call costs, each fit as it would run alone);
+    returns (joints (21, 3), per-capsule support, stats) per FitJob."""
     iters = params.iterations if iterations is None else iterations
-    n = len(q)
-    ar = np.arange(n)
+    nb, c, block = len(jobs), len(CAP_A), _M * _M + _M
+    ns = [len(j.q) for j in jobs]
+    ends = np.cumsum(ns)
+    cols = [slice(int(e) - m, int(e)) for e, m in zip(ends, ns)]
+    q = np.concatenate([j.q for j in jobs]).astype(np.float64, copy=False)
+    n = len(q)                                              # every fit's points side by side
+    q1 = np.vstack([q.T, np.ones(n)])                       # (4, T): x, y, z, 1
     qq = np.einsum("ij,ij->i", q, q)
-    q1 = np.vstack([q.T, np.ones(n)])                     # (4, N): x, y, z, 1
     qt = q1[:3]
-    work, rows, one_hot = np.empty((4 * len(CAP_A), n)), np.empty((24, n)), np.zeros((n, len(CAP_A)))
-    lengths = shape.lengths
-    radii = shape.radii
-    lw = 1.0 / (np.array([params.length_sigma, params.rigid_sigma, params.soft_sigma])[PAIR_KIND]
-                * length_scale)
-    fs_w = 1.0 / params.freespace_sigma
-    fixed_dst = np.concatenate([_DST, _PAIR_DST])
-    diag_t = None
-    if targets is not None and len(targets[0]):
-        # a found part's rows are the identity over its sigma: the diagonal and the gradient only
-        ti, tp, ts = targets
-        diag_t = ((3 * ti)[:, None] + _R3).ravel()
-        w_t = np.repeat(1.0 / ts ** 2, 3)
-    stats = {}
+    point = np.arange(n)
+    fit_of = np.repeat(np.arange(nb), ns) if nb > 1 else None
+    base3 = (np.arange(3)[:, None] if fit_of is None else fit_of * 3 + _R3[:, None]) * N_FIT
+    work, rows, one_hot = np.empty((4 * c, n)), np.empty((24, n)), np.zeros((n, c))
+    x = np.stack([j.x0 for j in jobs])
+    lengths = np.stack([j.shape.lengths for j in jobs])
+    radii = np.stack([j.shape.radii for j in jobs])
+    radii_pt = radii.T[:, fit_of] if fit_of is not None else radii.T
+    # the free-space test "in front of the surface by more than the radius" takes the pelvis's
+    # radius for every sample, as it always has: each capsule's own fitted worse (wave 47.9 ->
+    # 55.6 mm, upper body 63.6 -> 72.6, two touching 62.6 / 67.0 -> 68.0 / 68.4)
+    radii_fs = np.repeat(radii[:, :1], len(FS_T), axis=1)
+    lw = 1.0 / (np.array([params.length_sigma, params.rigid_sigma, params.soft_sigma])[PAIR_KIND][None]
+                * np.array([j.length_scale for j in jobs])[:, None])
+    fs_w2 = (1.0 / params.freespace_sigma) ** 2
+    offset = np.arange(nb) * block
+    fixed_dst = (np.concatenate([_DST, _PAIR_DST])[None] + offset[:, None]).ravel()
+    frames = [j.frame for j in jobs]
+    use_fs = any(f is not None for f in frames)
+    if use_fs:
+        pulls = Pulls(frames, radii_fs)
+    # found parts: their rows are the identity over their sigma, on the diagonal and the gradient
+    tj = [(b, j.targets) for b, j in enumerate(jobs) if j.targets is not None and len(j.targets[0])]
+    if tj:
+        t_diag = np.concatenate([offset[b] + ((3 * t[0])[:, None] + _R3).ravel() * (_M + 1) for b, t in tj])
+        t_grad = np.concatenate([offset[b] + _M * _M + ((3 * t[0])[:, None] + _R3).ravel() for b, t in tj])
+        t_w = np.concatenate([np.repeat(1.0 / t[2] ** 2, 3) for _, t in tj])
+        t_joint = np.concatenate([b * N_FIT + t[0] for b, t in tj])
+        t_pos = np.concatenate([t[1] for _, t in tj])
+        t_s2 = np.concatenate([t[2][:, None] ** 2 for _, t in tj])
+    w_prior = np.array([0.0 if j.prior is None else 1.0 / params.temporal_sigma ** 2 for j in jobs])[:, None]
+    prior = np.stack([x[b] if j.prior is None else j.prior for b, j in enumerate(jobs)])
     for it in range(iters):
         # data term: every point to its nearest capsule surface (robust Cauchy weights)
-        t, sd = closest_on_capsules(q, x, qq, work, q1)
-        sd -= radii[:, None]
-        k = np.argmin(np.abs(sd, out=work[3 * len(CAP_A):]), 0)
-        d = sd[k, ar]
+        t, sd = _closest_many(q1, qq, x, cols, fit_of, work)
+        sd -= radii_pt
+        k = np.argmin(np.abs(sd, out=work[3 * c:]), 0)
+        at = k * n + point
+        d = sd.ravel()[at]
         inl = np.abs(d) < params.data_outlier
-        tt = t[k, ar]
-        xt = np.ascontiguousarray(x.T)
-        xa = xt.take(CAP_A[k], 1)
-        nrm = xt.take(CAP_B[k], 1)
+        tt = t.ravel()[at]
+        xt = np.ascontiguousarray(x.transpose(0, 2, 1)).ravel()
+        xa = xt[base3 + CAP_A[k]]
+        nrm = xt[base3 + CAP_B[k]]
         nrm -= xa
         nrm *= tt
         nrm += xa
-        np.subtract(qt, nrm, out=nrm)                       # q - its closest axis point (3, N)
+        np.subtract(qt, nrm, out=nrm)                       # q - its closest axis point (3, T)
         nrm /= np.maximum(np.sqrt(np.einsum("ij,ij->j", nrm, nrm)), 1e-9)
         wr = 1.0 / np.sqrt(1.0 + (d / params.data_sigma) ** 2)
         wr = np.where(inl, wr, 0.0) / params.data_sigma
-        per = _data_sums(k, tt, nrm, wr, d, rows, one_hot)
+        per = _data_sums(k, tt, nrm, wr, d, rows, one_hot, cols)
         # pair distances (bones and rigid blocks)
-        v = x[PAIR_B] - x[PAIR_A]
-        ln = np.sqrt(np.einsum("ij,ij->i", v, v))
-        u = v * (lw / np.maximum(ln, 1e-9))[:, None]
-        ru = u * ((ln - lengths) * lw)[:, None]
-        uu = (u[:, :, None] * u[:, None, :]).reshape(-1, 1, 9) * _PAIR_SIGN.reshape(1, 4, 9)
-        weights = [per.ravel()[_SRC], np.concatenate([uu.reshape(-1, 36), ru, -ru], 1).ravel()]
+        v = x[:, PAIR_B] - x[:, PAIR_A]
+        ln = np.sqrt(np.einsum("bij,bij->bi", v, v))
+        u = v * (lw / np.maximum(ln, 1e-9))[..., None]
+        ru = u * ((ln - lengths) * lw)[..., None]
+        uu = (u[..., :, None] * u[..., None, :]).reshape(nb, -1, 1, 9) * _PAIR_SIGN.reshape(1, 1, 4, 9)
+        per = per.reshape(nb, -1)
+        weights = [np.concatenate([per[:, _SRC],
+                                   np.concatenate([uu.reshape(nb, -1, 36), ru, -ru], 2).reshape(nb, -1)], 1).ravel()]
         dst = [fixed_dst]
         # free space: axis samples must project onto the user and not in front of the surface
-        if frame is not None:
-            s = (1 - FS_T)[:, None] * x[FS_A] + FS_T[:, None] * x[FS_B]
-            target, wz = frame.lookup(s, radii)
-            res = s - target
-            active = np.flatnonzero(np.any(res != 0, axis=1))
-            if len(active):
-                dst += [_FS_DST[active].ravel(), _FS_GDST[active].ravel()]
-                weights += [(_FS_VAL[active] * fs_w ** 2).ravel(),
-                            (_FS_GW[active][:, :, None] * (res[active] * fs_w ** 2)[:, None, :]).ravel()]
-        out = np.bincount(np.concatenate(dst), weights=np.concatenate(weights), minlength=_M * _M + _M)
-        H = out[:_M * _M].reshape(_M, _M)
-        g = out[_M * _M:]
+        if use_fs:
+            s = (1 - FS_T)[:, None] * x[:, FS_A] + FS_T[:, None] * x[:, FS_B]
+            res = s - pulls.targets(s)
+            fb, fi = np.nonzero(np.any(res != 0, axis=2))
+            if len(fb):
+                dst += [(_FS_DST[fi] + offset[fb, None]).ravel(), (_FS_GDST[fi] + offset[fb, None, None]).ravel()]
+                weights += [(_FS_VAL[fi] * fs_w2).ravel(),
+                            (_FS_GW[fi][:, :, None] * (res[fb, fi] * fs_w2)[:, None, :]).ravel()]
+        out = np.bincount(np.concatenate(dst), weights=np.concatenate(weights), minlength=nb * block)
         # body parts found in this frame
-        if diag_t is not None:
-            H.flat[diag_t * (_M + 1)] += w_t
-            g[diag_t] += ((x[ti] - tp) / ts[:, None] ** 2).ravel()
+        if tj:
+            out[t_diag] += t_w
+            out[t_grad] += ((x.reshape(-1, 3)[t_joint] - t_pos) / t_s2).ravel()
+        out = out.reshape(nb, block)
+        H = out[:, :_M * _M].reshape(nb, _M, _M)
+        g = out[:, _M * _M:]
         # knees bend backwards only, elbows and knees cannot fold completely, feet point
         # forward: a few rows, reckoned on Python floats (numpy's call costs dominate for 3-vectors)
-        joint_J, joint_r = _joint_rows(x.tolist(), params)
-        H += joint_J.T @ joint_J
-        g += joint_J.T @ joint_r
+        for b, xb in enumerate(x.tolist()):
+            joint_J, joint_r = _joint_rows(xb, params)
+            H[b] += joint_J.T @ joint_J
+            g[b] += joint_J.T @ joint_r
         # temporal prior (its rows are the identity)
-        if prior is not None:
-            w2 = 1.0 / params.temporal_sigma ** 2
-            H.flat[_DIAG] += w2
-            g += (x - prior).ravel() * w2
-        H.flat[_DIAG] += params.damping * (H.flat[_DIAG].mean() + 1.0)
-        delta = np.linalg.solve(H, -g)
-        step = delta.reshape(N_FIT, 3)
-        mx = np.abs(step).max()
-        if mx > 0.15:
-            step *= 0.15 / mx
+        diag = out[:, :_M * _M:_M + 1]
+        diag += w_prior
+        g += (x - prior).reshape(nb, -1) * w_prior
+        diag += params.damping * (diag.mean(1, keepdims=True) + 1.0)
+        step = np.linalg.solve(H, -g[..., None]).reshape(nb, N_FIT, 3)
+        mx = np.abs(step).max((1, 2))
+        step *= np.where(mx > 0.15, 0.15 / np.maximum(mx, 1e-300), 1.0)[:, None, None]
         x = x + step
     # final association for support and quality
-    _, sd = closest_on_capsules(q, x, qq, work, q1)
-    sd -= radii[:, None]
-    k = np.argmin(np.abs(sd, out=work[3 * len(CAP_A):]), 0)
-    d = sd[k, ar]
+    _, sd = _closest_many(q1, qq, x, cols, fit_of, work)
+    sd -= radii_pt
+    k = np.argmin(np.abs(sd, out=work[3 * c:]), 0)
+    d = sd.ravel()[k * n + point]
     inl = np.abs(d) < 0.05
-    support = np.bincount(k[inl], minlength=len(CAP_A))
-    stats["inlier_share"] = float(inl.mean()) if n else 0.0
-    stats["assign"] = k
-    stats["dist"] = d
-    if frame is not None:
-        s = (1 - FS_T)[:, None] * x[FS_A] + FS_T[:, None] * x[FS_B]
-        target, _ = frame.lookup(s, radii)
-        stats["outside"] = float(np.mean(np.linalg.norm(s - target, axis=1) > 0.05))
-    return x, support, stats
+    outside = [None] * nb
+    if use_fs:
+        s = (1 - FS_T)[:, None] * x[:, FS_A] + FS_T[:, None] * x[:, FS_B]
+        far = np.linalg.norm(s - pulls.targets(s), axis=2) > 0.05
+        outside = far.mean(1).tolist()
+    results = []
+    for b, col in enumerate(cols):
+        kb, ib = k[col], inl[col]
+        stats = {"inlier_share": float(ib.mean()) if ns[b] else 0.0, "assign": kb, "dist": d[col]}
+        if frames[b] is not None:
+            stats["outside"] = outside[b]
+        results.append((x[b], np.bincount(kb[ib], minlength=c), stats))
+    return results
 
 
 def _joint_rows(xl, params):

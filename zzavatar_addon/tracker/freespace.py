@@ -2,13 +2,11 @@
 
 import numpy as np
 
-from .fit import FS_T
-
 
 class FreeSpace:
     """The user's silhouette on a camera grid, its depth, and the depth of everything else."""
 
-    def __init__(self, camera, z, user_mask, max_user_pixels=600, rng=None):
+    def __init__(self, camera, z, user_mask, max_user_pixels=600):
         self.camera = camera
         self.z = z
         self.mask = user_mask
@@ -21,40 +19,64 @@ class FreeSpace:
         self._uv_t = np.ascontiguousarray(self.uv.T)
         self._z = np.ascontiguousarray(z).ravel()               # looked up by flat pixel index
         self._on = np.ascontiguousarray(user_mask).ravel()
-        self._radii = (None, None)
 
-    def lookup(self, s, radii, tol=0.03):
-        """Targets (S, 3) for axis samples s: themselves where allowed, else the nearest allowed point."""
-        cam = self.camera
-        target = s.copy()
-        if self._radii[0] is not radii:                          # one fit asks with the same radii
-            self._radii = (radii, np.repeat(radii, len(FS_T)))
-        r = self._radii[1]
-        sz = s[:, 2]
-        uv = np.empty((len(s), 2))
-        uv[:, 0] = cam.cx - cam.fx * s[:, 0] / sz
-        uv[:, 1] = cam.cy - cam.fy * s[:, 1] / sz
+
+class Pulls:
+    """Free-space targets for the axis samples of several fits (one FreeSpace or None each):
+    a sample stays where it is where allowed, else goes to the nearest allowed point. Fits on
+    one depth frame are looked up together."""
+
+    def __init__(self, frames, radii, tol=0.03):
+        self.radii = radii                  # (B, S): each sample's capsule radius
+        self.tol = tol
+        groups = {}
+        for b, f in enumerate(frames):
+            if f is not None and len(f.uv):   # no silhouette: nothing to pull towards
+                groups.setdefault((id(f.z), f.camera), []).append(b)
+        self.groups = [(np.array(idx), [frames[b] for b in idx], np.stack([frames[b]._on for b in idx]))
+                       for idx in groups.values()]
+
+    def targets(self, s):
+        """Targets (B, S, 3) for the fits' axis samples s (B, S, 3)."""
+        out = s.copy()
+        for idx, frames, on in self.groups:
+            out[idx] = self._pull(s[idx], self.radii[idx].ravel(), frames, on)
+        return out
+
+    def _pull(self, s, r, frames, on):
+        nb, ns = s.shape[:2]
+        cam, zf = frames[0].camera, frames[0]._z
+        target = s.reshape(-1, 3).copy()
+        sz = target[:, 2].copy()
+        uv = np.empty((len(target), 2))
+        uv[:, 0] = cam.cx - cam.fx * target[:, 0] / sz
+        uv[:, 1] = cam.cy - cam.fy * target[:, 1] / sz
         ui, vi = np.rint(uv).astype(np.int64).T
         # (unsigned: a negative index is out of range too)
         k = np.flatnonzero((ui.view(np.uint64) < cam.width) & (vi.view(np.uint64) < cam.height) & (sz > 0.3))
-        if not len(k) or not len(self.uv):
-            return target, None
+        if not len(k):
+            return target.reshape(s.shape)
         pix = vi[k] * cam.width + ui[k]
-        zo = self._z[pix]
-        on_user = self._on[pix]
+        zo = zf[pix]
+        on_user = on.ravel()[k // ns * on.shape[1] + pix]
         sk = sz[k]
         # seen through: the pixel shows something well behind the model point and not the user
         kb = k[~on_user & (zo > sk + 0.12)]
         if len(kb):
             # the nearest silhouette pixel (|uv|^2 - 2 uv.p: the point's own |p|^2 orders nothing)
-            nearest = self.uv[np.argmin(self._uv2[None] - 2.0 * (uv[kb] @ self._uv_t), 1)]
+            nearest = np.empty((len(kb), 2))
+            fit = kb // ns
+            for b, f in enumerate(frames):
+                sel = fit == b if nb > 1 else slice(None)
+                if nb == 1 or sel.any():
+                    nearest[sel] = f.uv[np.argmin(f._uv2[None] - 2.0 * (uv[kb[sel]] @ f._uv_t), 1)]
             zb = sz[kb]
             target[kb, 0] = -(nearest[:, 0] - cam.cx) / cam.fx * zb
             target[kb, 1] = -(nearest[:, 1] - cam.cy) / cam.fy * zb
         # in front of the observed surface of the user by more than its radius
         rk = r[k]
-        front = on_user & (zo > 0) & (sk - rk < zo - tol) & (sk + rk < zo + 0.3)
+        front = on_user & (zo > 0) & (sk - rk < zo - self.tol) & (sk + rk < zo + 0.3)
         kf = k[front]
         if len(kf):
-            target[kf, 2] = zo[front] - tol + rk[front]
-        return target, None
+            target[kf, 2] = zo[front] - self.tol + rk[front]
+        return target.reshape(s.shape)

@@ -10,7 +10,7 @@ from .fit import FitParams
 from .freespace import FreeSpace
 from .frames import to_metres
 from .scene import Scene, box_gap
-from .user import LOST_FRAMES, User, found_parts
+from .user import LOST_FRAMES, User, found_parts, update_users
 
 MAX_USERS = 6
 MATCH_DISTANCE = 0.45       # m between a user's last torso centre and a person's, to be the same
@@ -63,19 +63,25 @@ class Tracker:
         matched = self._match(blobs)
         shared = _shared_points(matched)
         followed = {blob.group for blob, user in matched if user is not None}
-        samples = []
-        for blob, user in matched:
-            q = shared.get(id(user)) if user else None
-            if user is None:
-                user = self._new_user(blob, up, lat, timestamp, touching=blob.group in followed)
-                if user is None:
+        # the users followed first, then the new ones (checked against this frame's fits)
+        plans = []
+        for new in (False, True):
+            fitting = []
+            for blob, user in matched:
+                if (user is None) != new:
                     continue
-            if q is None:
-                q = user.points(blob.graph.points)
-            found = user.targets(blob, up, lat, self.scene)
-            free = FreeSpace(view.camera, view.z, blob.mask)
-            user.update(blob, free, q, found, timestamp, self.params, view.camera, self.scene.floor)
-            samples.append(user.sample(timestamp, view.camera))
+                q = shared.get(id(user)) if user else None
+                if user is None:
+                    user = self._new_user(blob, up, lat, timestamp, touching=blob.group in followed)
+                    if user is None:
+                        continue
+                if q is None:
+                    q = user.points(blob.graph.points)
+                found = user.targets(blob, up, lat, self.scene)
+                fitting.append(user.plan(blob, FreeSpace(view.camera, view.z, blob.mask), q, found, timestamp))
+            update_users(fitting, self.params, view.camera, self.scene.floor)
+            plans += fitting
+        samples = [p.user.sample(timestamp, view.camera) for p in plans]
         # where people are is never learnt as background; while users just lost are kept,
         # neither is where they were last
         keep = np.zeros(view.z.shape, bool)

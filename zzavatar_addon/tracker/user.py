@@ -1,5 +1,7 @@
 """One tracked person: body measurements, the pose fitted each frame, and joint states."""
 
+from dataclasses import dataclass, replace
+
 import numpy as np
 
 from ..core.skeleton import INDEX, JOINTS
@@ -7,7 +9,7 @@ from ..motion.sample import INFERRED, NOT_TRACKED, TRACKED, PoseSample
 from .body import CAP_A, CAP_B, CAPSULES, CAP_R, F, FIT_INDEX, PAIR_A, PAIR_B, PAIR_IS_BONE, BodyShape, full_skeleton
 from .calibrate import detect_tpose, measure_radii, shape_from_tpose
 from .detect import initial_pose
-from .fit import closest_on_capsules, fit_pose
+from .fit import FitJob, closest_on_capsules, fit_many
 
 MAX_POINTS = 700            # points of the person the fit uses per frame
 START_ITERATIONS = 8
@@ -91,6 +93,54 @@ def _cost(stats):
 
 
 
+@dataclass
+class Plan:
+    """One user's fits for a frame (the first always, the others while no fit explains the
+    points as usual) and the best so far: (cost, joints, support, stats)."""
+
+    user: object
+    blob: object
+    jobs: list
+    iterations: int
+    seen: np.ndarray
+    timestamp: float
+    best: tuple = None
+
+
+def update_users(plans, params, camera, floor=None):
+    """Fit every user's points for this frame, the users' fits batched (fit_many), and take
+    each one's best: from the prediction; from the parts found where the prediction explains
+    the points worse than usual; then with each arm really lost reaching into the points the
+    fit leaves unexplained (see User._arm_start)."""
+    for round_ in range(max((len(p.jobs) for p in plans), default=0)):
+        _fit_round([(p, p.jobs[round_], p.iterations) for p in plans if round_ < len(p.jobs)
+                    and (p.best is None or p.best[0] >= WELL_EXPLAINED * p.user.usual_cost)], params)
+    lost = []
+    for p in plans:
+        far = np.abs(p.best[3]["dist"]) > REPAIR_FAR
+        if p.user.frames > 0 and far.sum() >= REPAIR_POINTS:
+            lost.append((p, p.jobs[0].q[far]))
+    for chain in (CHAINS[0], CHAINS[2]):
+        todo = []
+        for p, far in lost:
+            start = p.user._arm_start(p.best[1], far, chain, p.seen)
+            if start is not None:
+                todo.append((p, replace(p.jobs[0], x0=start), TRACK_ITERATIONS))
+        _fit_round(todo, params)
+    for p in plans:
+        p.user.finish(p, camera, floor)
+
+
+def _fit_round(todo, params):
+    """Fit the (plan, FitJob, iterations) given, batched by iterations; each plan keeps its best."""
+    for iters in sorted({t[2] for t in todo}):
+        group = [t for t in todo if t[2] == iters]
+        for (p, _, _), fit in zip(group, fit_many([t[1] for t in group], params, iters)):
+            c = _cost(fit[2])
+            if p.best is None or c < p.best[0]:
+                p.best = (c,) + fit
+
+
 class User:
     """A person the tracker follows, with a stable id while in view."""
 
@@ -162,9 +212,9 @@ class User:
         idx = np.flatnonzero(seen & np.isfinite(sigmas))
         return (idx, x[idx], sigmas[idx]), x, seen
 
-    def update(self, blob, free, q, found, timestamp, params, camera, floor=None):
-        """Fit this frame's points from the predicted pose (and, where the parts found in this
-        frame disagree with it, also from them: the better fit wins)."""
+    def plan(self, blob, free, q, found, timestamp):
+        """This frame's fits: from the predicted pose and, where the parts found in this frame
+        disagree with it, also from them (the better fit wins: see update_users)."""
         if found is None:
             targets = x_found = None
             seen = np.zeros(len(F), bool)
@@ -193,17 +243,12 @@ class User:
                     other[ends] = x_found[ends]
             if not np.array_equal(other, pred):
                 starts.append(other)
-        best = None
-        for start in starts:
-            if best is not None and best[0] < WELL_EXPLAINED * self.usual_cost:
-                break                     # the prediction explains the points as usual: no second try
-            fit = fit_pose(start, q, self.shape, prior, params, free, iterations=iters,
-                           length_scale=loose, targets=targets)
-            c = _cost(fit[2])
-            if best is None or c < best[0]:
-                best = (c,) + fit
-        if self.frames > 0:
-            best = self._repair_arms(best, q, seen, prior, params, free, loose, targets)
+        jobs = [FitJob(x0, q, self.shape, prior, free, loose, targets) for x0 in starts]
+        return Plan(self, blob, jobs, iters, seen, timestamp)
+
+    def finish(self, plan, camera, floor=None):
+        """Take the plan's best fit as this frame's pose."""
+        best, q, blob, timestamp = plan.best, plan.jobs[0].q, plan.blob, plan.timestamp
         self.usual_cost += COST_EMA * (best[0] - self.usual_cost)
         _, x, support, st = best
         self.x_prev, self.x = self.x, x
@@ -219,46 +264,34 @@ class User:
         self.inside = _inside(camera, x)
         self.last_seen[self._seen(support) & self.inside] = timestamp
 
-    def _repair_arms(self, best, q, seen, prior, params, free, loose, targets):
-        """An arm really lost: many points the fit leaves unexplained, within the reach of an
-        arm whose hand was not found this frame (a forearm held in front of the body is no
-        extremity). That arm is tried reaching into those points; the better fit wins."""
-        cost, x, _, st = best
-        far = np.abs(st["dist"]) > REPAIR_FAR
-        if far.sum() < REPAIR_POINTS:
-            return best
-        qf = q[far]
-        for chain in (CHAINS[0], CHAINS[2]):
-            if seen[chain[3]]:
-                continue
-            shoulder = x[chain[0]]
-            reach = np.linalg.norm(np.diff(x[chain], axis=0), axis=1).sum()
-            near = np.linalg.norm(qf - shoulder, axis=1) < reach
-            if near.sum() < REPAIR_POINTS:
-                continue
-            pts = qf[near]
-            # the hand at the unexplained points farthest from the shoulder, the elbow between
-            tip = pts[np.argsort(np.linalg.norm(pts - shoulder, axis=1))[-max(3, len(pts) // 5):]].mean(0)
-            start = x.copy()
-            lengths = np.linalg.norm(np.diff(x[chain], axis=0), axis=1)
-            d = tip - shoulder
-            dist = max(np.linalg.norm(d), 1e-6)
-            u = d / dist
-            side = np.cross(u, self.up)
-            bend = side / max(np.linalg.norm(side), 1e-6)
-            la, lb = lengths[0], lengths[1] + lengths[2]
-            along = np.clip((la ** 2 - lb ** 2 + dist ** 2) / (2 * dist), 0.0, la)
-            out = np.sqrt(max(la ** 2 - along ** 2, 0.0))
-            start[chain[1]] = shoulder + u * along - bend * out
-            start[chain[3]] = tip
-            start[chain[2]] = tip + (start[chain[1]] - tip) * (lengths[2] / max(lb, 1e-6))
-            fit = fit_pose(start, q, self.shape, prior, params, free, iterations=TRACK_ITERATIONS,
-                           length_scale=loose, targets=targets)
-            c = _cost(fit[2])
-            if c < cost:
-                best = (c,) + fit
-                cost, x, st = c, fit[0], fit[2]
-        return best
+    def _arm_start(self, x, far, chain, seen):
+        """An arm really lost: many points the fit leaves unexplained (far), within the reach of
+        an arm whose hand was not found this frame (a forearm held in front of the body is no
+        extremity). The start (21, 3) that has that arm reach into those points, else None."""
+        if seen[chain[3]]:
+            return None
+        shoulder = x[chain[0]]
+        reach = np.linalg.norm(np.diff(x[chain], axis=0), axis=1).sum()
+        near = np.linalg.norm(far - shoulder, axis=1) < reach
+        if near.sum() < REPAIR_POINTS:
+            return None
+        pts = far[near]
+        # the hand at the unexplained points farthest from the shoulder, the elbow between
+        tip = pts[np.argsort(np.linalg.norm(pts - shoulder, axis=1))[-max(3, len(pts) // 5):]].mean(0)
+        start = x.copy()
+        lengths = np.linalg.norm(np.diff(x[chain], axis=0), axis=1)
+        d = tip - shoulder
+        dist = max(np.linalg.norm(d), 1e-6)
+        u = d / dist
+        side = np.cross(u, self.up)
+        bend = side / max(np.linalg.norm(side), 1e-6)
+        la, lb = lengths[0], lengths[1] + lengths[2]
+        along = np.clip((la ** 2 - lb ** 2 + dist ** 2) / (2 * dist), 0.0, la)
+        out = np.sqrt(max(la ** 2 - along ** 2, 0.0))
+        start[chain[1]] = shoulder + u * along - bend * out
+        start[chain[3]] = tip
+        start[chain[2]] = tip + (start[chain[1]] - tip) * (lengths[2] / max(lb, 1e-6))
+        return start
 
     def _calibrate(self, q, floor):
         """The optional T-pose calibration: stature and arm span measured when the user holds it."""
