@@ -12,6 +12,7 @@ import numpy as np
 
 from .body import F, FIT_INDEX, REST
 from ..core.geodesic import FAR
+from ..core.quantiles import percentiles
 
 CORE_DEPTH = 0.08        # m from the silhouette's edge: the torso's core
 LIMB_MIN = 0.2           # m beyond the torso and the limbs found: shorter bumps are not limbs
@@ -123,8 +124,8 @@ def label_limbs(parts, points, up, lat):
     c = parts.centre
     hc = (core - c) @ up
     lc = (core - c) @ lat
-    bottom, top = np.percentile(hc, (3, 97))
-    lat_low, lat_high = np.percentile(lc, (3, 97))
+    bottom, top = percentiles(hc, (3, 97))
+    lat_low, lat_high = percentiles(lc, (3, 97))
     half = 0.5 * (lat_high - lat_low)
     parts.top, parts.bottom, parts.half_width = float(top), float(bottom), float(half)
     cand_head = []

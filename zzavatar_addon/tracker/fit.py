@@ -24,40 +24,35 @@ FS_T = np.tile(_T, len(CAP_A))
 def closest_on_capsules(q, x):
     """Per point of q (N, 3): parameter t (C, N) of the closest point on every capsule axis
     of joints x (21, 3), and the distances (C, N) to those axes."""
-    q1 = np.vstack([q.T, np.ones(len(q))])
-    return _closest_many(q1, np.einsum("ij,ij->i", q, q), x[None], [slice(None)], None,
-                         np.empty((4 * len(CAP_A), len(q))))
+    q1 = np.vstack([q.T, np.ones(len(q))])[None]
+    t, dist = _closest_many(q1, np.einsum("ij,ij->i", q, q)[None], x[None], np.empty((4, 1, len(CAP_A), len(q))))
+    return t[0], dist[0]
 
 
-def _closest_many(q1, qq, x, cols, fit_of, work):
-    """closest_on_capsules for B fits' points side by side: points as (4, T) rows x, y, z, 1,
-    their squared norms (T,), joints (B, 21, 3), each fit's columns (slices) and the fit of
-    every point (T,) (None for one fit); work: a (4 C, T) array the results are views of (by
-    matrix products: no (C, T, 3) temporaries; capsules first, so that each capsule's row is
+def _closest_many(q1, qq, x, work):
+    """closest_on_capsules for B fits at once: points as (B, 4, N) rows x, y, z, 1, their squared
+    norms (B, N), joints (B, 21, 3); work: a (4, B, C, N) array the results are views of (by
+    matrix products: no (C, N, 3) temporaries; capsules first, so that each capsule's row is
     one contiguous run for numpy's loops; a fit's iterations allocate nothing)."""
-    c = len(CAP_A)
     a = x[:, CAP_A]
     ab = x[:, CAP_B] - a
     # one product gives (q - a) . ab and |q - a|^2 - |q|^2 = -2 a . q + |a|^2
-    coef = np.empty((len(x), 2 * c, 4))
-    coef[:, :c, :3] = ab
-    coef[:, c:, :3] = a
-    prods = coef[:, :, :3] * np.concatenate([a, a], 1)       # a . ab, |a|^2 by rows
-    coef[:, :c, 3] = -prods[:, :c].sum(2)
-    coef[:, c:, 3] = prods[:, c:].sum(2)
-    coef[:, c:, :3] *= -2.0
-    ab2 = np.maximum((ab * ab).sum(2), 1e-12).T              # (C, B)
-    ab2 = ab2[:, fit_of] if fit_of is not None else ab2
-    prod = work[:2 * c]
-    for b, col in enumerate(cols):
-        np.matmul(coef[b], q1[:, col], out=prod[:, col])
-    qab = prod[:c]
-    t = np.divide(qab, ab2, out=work[2 * c:3 * c])
+    coef = np.empty((2,) + a.shape[:2] + (4,))
+    coef[0, ..., :3] = ab
+    coef[1, ..., :3] = a
+    prods = coef[..., :3] * a                               # a . ab, |a|^2 by rows
+    coef[0, ..., 3] = -prods[0].sum(-1)
+    coef[1, ..., 3] = prods[1].sum(-1)
+    coef[1, ..., :3] *= -2.0
+    ab2 = np.maximum((ab * ab).sum(-1), 1e-12)[..., None]
+    prod = np.matmul(coef, q1, out=work[:2])
+    qab = prod[0]
+    t = np.divide(qab, ab2, out=work[2])
     np.minimum(np.maximum(t, 0.0, out=t), 1.0, out=t)     # np.clip's wrapper costs more
     # |q - a|^2 - t (2 (q - a) . ab - t |ab|^2), in place
-    d2 = prod[c:]
-    d2 += qq
-    u = np.multiply(t, ab2, out=work[3 * c:])
+    d2 = prod[1]
+    d2 += qq[:, None]
+    u = np.multiply(t, ab2, out=work[3])
     u -= qab
     u -= qab
     u *= t
@@ -115,22 +110,22 @@ _FS_GDST = _M * _M + np.stack([3 * FS_A[:, None] + _R3, 3 * FS_B[:, None] + _R3]
 _FS_GW = np.stack([1 - FS_T, FS_T], 1)                                      # (S, 2)
 
 
-def _data_sums(k, t, nrm, w, d, rows, one_hot, cols):
-    """The data rows' share of the normal equations (J^T J, J^T r), summed per fit and capsule
+def _data_sums(k, t, nrm, w, d, rows, one_hot, fit_i, point_i):
+    """The data rows' share of the normal equations (J^T J, J^T r) of B fits, summed per capsule
     (B, 24, C), for _SRC and _DST to scatter: a point's row holds -w (1 - t) n at the capsule's
-    first joint and -w t n at its second (nrm: the normals as (3, T); rows (24, T) and one_hot
-    (T, C) zeros: work arrays; cols: each fit's columns)."""
-    n = len(k)
+    first joint and -w t n at its second (nrm: the normals as (B, 3, N); rows (B, 4, 6, N) and
+    one_hot (B, N, C) zeros: work arrays; fit_i, point_i: (B, 1) and (N,) aranges)."""
+    b, n = k.shape
     ww = w * w
-    o = nrm[_I6] * nrm[_J6]                                 # (6, T): n n^T's distinct entries
-    o *= ww
+    o = nrm[:, _I6] * nrm[:, _J6]                           # (B, 6, N): n n^T's distinct entries
+    o *= ww[:, None]
     s = 1.0 - t
-    np.multiply(np.stack([s * s, s * t, t * t])[:, None], o[None], out=rows[:18].reshape(3, 6, n))
-    np.multiply((np.stack([s, t]) * (-ww * d))[:, None], nrm[None], out=rows[18:].reshape(2, 3, n))
-    ar = np.arange(n)
-    one_hot[ar, k] = 1.0
-    per = np.stack([rows[:, col] @ one_hot[col] for col in cols])
-    one_hot[ar, k] = 0.0
+    np.multiply(np.stack([s * s, s * t, t * t], 1)[:, :, None], o[:, None], out=rows[:, :3])
+    np.multiply((np.stack([s, t], 1) * (-ww * d)[:, None])[:, :, None], nrm[:, None],
+                out=rows[:, 3].reshape(b, 2, 3, n))
+    one_hot[fit_i, point_i, k] = 1.0
+    per = rows.reshape(b, 24, n) @ one_hot
+    one_hot[fit_i, point_i, k] = 0.0
     return per
 
 
@@ -173,21 +168,24 @@ def fit_many(jobs, params=FitParams, iterations=None):
     iters = params.iterations if iterations is None else iterations
     nb, c, block = len(jobs), len(CAP_A), _M * _M + _M
     ns = [len(j.q) for j in jobs]
-    ends = np.cumsum(ns)
-    cols = [slice(int(e) - m, int(e)) for e, m in zip(ends, ns)]
-    q = np.concatenate([j.q for j in jobs]).astype(np.float64, copy=False)
-    n = len(q)                                              # every fit's points side by side
-    q1 = np.vstack([q.T, np.ones(n)])                       # (4, T): x, y, z, 1
-    qq = np.einsum("ij,ij->i", q, q)
-    qt = q1[:3]
-    point = np.arange(n)
-    fit_of = np.repeat(np.arange(nb), ns) if nb > 1 else None
-    base3 = (np.arange(3)[:, None] if fit_of is None else fit_of * 3 + _R3[:, None]) * N_FIT
-    work, rows, one_hot = np.empty((4 * c, n)), np.empty((24, n)), np.zeros((n, c))
+    n = max(max(ns), 1)
+    # the points as (B, 4, N) rows x, y, z, 1; a fit with fewer than N: the rest weigh nothing
+    q1 = np.zeros((nb, 4, n))
+    qq = np.zeros((nb, n))
+    valid = np.zeros((nb, n), bool)
+    for b, j in enumerate(jobs):
+        q1[b, :3, :ns[b]] = j.q.T
+        q1[b, 3, :ns[b]] = 1.0
+        qq[b, :ns[b]] = np.einsum("ij,ij->i", j.q, j.q)
+        valid[b, :ns[b]] = True
+    qt = q1[:, :3]
+    fit_i, point_i = np.arange(nb)[:, None], np.arange(n)
+    flat_c = fit_i * (c * n) + point_i                    # + k * N: a point's entry in (B, C, N)
+    base3 = ((fit_i * 3 + _R3) * N_FIT)[:, :, None]        # a joint's x, y, z in (B, 3, 21)
+    work, rows, one_hot = np.empty((4, nb, c, n)), np.empty((nb, 4, 6, n)), np.zeros((nb, n, c))
     x = np.stack([j.x0 for j in jobs])
     lengths = np.stack([j.shape.lengths for j in jobs])
     radii = np.stack([j.shape.radii for j in jobs])
-    radii_pt = radii.T[:, fit_of] if fit_of is not None else radii.T
     # the free-space test "in front of the surface by more than the radius" takes the pelvis's
     # radius for every sample, as it always has: each capsule's own fitted worse (wave 47.9 ->
     # 55.6 mm, upper body 63.6 -> 72.6, two touching 62.6 / 67.0 -> 68.0 / 68.4)
@@ -214,24 +212,24 @@ def fit_many(jobs, params=FitParams, iterations=None):
     prior = np.stack([x[b] if j.prior is None else j.prior for b, j in enumerate(jobs)])
     for it in range(iters):
         # data term: every point to its nearest capsule surface (robust Cauchy weights)
-        t, sd = _closest_many(q1, qq, x, cols, fit_of, work)
-        sd -= radii_pt
-        k = np.argmin(np.abs(sd, out=work[3 * c:]), 0)
-        at = k * n + point
+        t, sd = _closest_many(q1, qq, x, work)
+        sd -= radii[:, :, None]
+        k = np.argmin(np.abs(sd, out=work[3]), 1)
+        at = flat_c + k * n
         d = sd.ravel()[at]
-        inl = np.abs(d) < params.data_outlier
+        inl = (np.abs(d) < params.data_outlier) & valid
         tt = t.ravel()[at]
         xt = np.ascontiguousarray(x.transpose(0, 2, 1)).ravel()
-        xa = xt[base3 + CAP_A[k]]
-        nrm = xt[base3 + CAP_B[k]]
+        xa = xt[base3 + CAP_A[k][:, None]]
+        nrm = xt[base3 + CAP_B[k][:, None]]
         nrm -= xa
-        nrm *= tt
+        nrm *= tt[:, None]
         nrm += xa
-        np.subtract(qt, nrm, out=nrm)                       # q - its closest axis point (3, T)
-        nrm /= np.maximum(np.sqrt(np.einsum("ij,ij->j", nrm, nrm)), 1e-9)
+        np.subtract(qt, nrm, out=nrm)                       # q - its closest axis point (B, 3, N)
+        nrm /= np.maximum(np.sqrt(np.einsum("bij,bij->bj", nrm, nrm)), 1e-9)[:, None]
         wr = 1.0 / np.sqrt(1.0 + (d / params.data_sigma) ** 2)
         wr = np.where(inl, wr, 0.0) / params.data_sigma
-        per = _data_sums(k, tt, nrm, wr, d, rows, one_hot, cols)
+        per = _data_sums(k, tt, nrm, wr, d, rows, one_hot, fit_i, point_i)
         # pair distances (bones and rigid blocks)
         v = x[:, PAIR_B] - x[:, PAIR_A]
         ln = np.sqrt(np.einsum("bij,bij->bi", v, v))
@@ -275,10 +273,10 @@ def fit_many(jobs, params=FitParams, iterations=None):
         step *= np.where(mx > 0.15, 0.15 / np.maximum(mx, 1e-300), 1.0)[:, None, None]
         x = x + step
     # final association for support and quality
-    _, sd = _closest_many(q1, qq, x, cols, fit_of, work)
-    sd -= radii_pt
-    k = np.argmin(np.abs(sd, out=work[3 * c:]), 0)
-    d = sd.ravel()[k * n + point]
+    _, sd = _closest_many(q1, qq, x, work)
+    sd -= radii[:, :, None]
+    k = np.argmin(np.abs(sd, out=work[3]), 1)
+    d = sd.ravel()[flat_c + k * n]
     inl = np.abs(d) < 0.05
     outside = [None] * nb
     if use_fs:
@@ -286,9 +284,9 @@ def fit_many(jobs, params=FitParams, iterations=None):
         far = np.linalg.norm(s - pulls.targets(s), axis=2) > 0.05
         outside = far.mean(1).tolist()
     results = []
-    for b, col in enumerate(cols):
-        kb, ib = k[col], inl[col]
-        stats = {"inlier_share": float(ib.mean()) if ns[b] else 0.0, "assign": kb, "dist": d[col]}
+    for b, m in enumerate(ns):
+        kb, ib = k[b, :m], inl[b, :m]
+        stats = {"inlier_share": float(ib.mean()) if m else 0.0, "assign": kb, "dist": d[b, :m]}
         if frames[b] is not None:
             stats["outside"] = outside[b]
         results.append((x[b], np.bincount(kb[ib], minlength=c), stats))

@@ -7,6 +7,7 @@ import numpy as np
 
 from .floor import fit_floor_ransac, floor_from_gravity
 from ..core.geodesic import first_node_order, min_labels, roots
+from ..core.quantiles import median, percentiles
 from .graph import SurfaceGraph, fill_holes, inner
 from .detect import CORE_DEPTH, body_axes, find_parts, label_limbs
 
@@ -267,7 +268,7 @@ class Scene:
             p = pts[lab_on == b]
             h = p @ up
             x5, x95 = np.percentile(p[:, 0], (5, 95))
-            box[int(b)] = (x5, x95, h.min(), h.max(), float(np.median(p[:, 2])), float(np.median(h)))
+            box[int(b)] = (x5, x95, h.min(), h.max(), median(p[:, 2]), median(h))
         order = sorted(box, key=lambda b: box[b][5])          # lowest first
         for i, lower in enumerate(order):
             for upper in order[i + 1:]:
@@ -378,17 +379,17 @@ class Scene:
         g = blob.graph
         pts = g.points
         h = pts @ up
-        low, high = np.percentile(h, (1, 99))
+        low, high = percentiles(h, (1, 99))
         extent = float(high - low)
         if not PERSON_HEIGHT[0] <= extent <= PERSON_HEIGHT[1]:
             return False
         centred = pts - pts.mean(0)
         _, s, vt = np.linalg.svd(centred[::max(1, len(pts) // 500)], full_matrices=False)
-        tol = PLANE_TOL + PLANE_TOL_Z2 * float(np.median(pts[:, 2])) ** 2   # depth noise grows as z^2
+        tol = PLANE_TOL + PLANE_TOL_Z2 * median(pts[:, 2]) ** 2   # depth noise grows as z^2
         if np.mean(np.abs(centred @ vt[2]) < tol) >= PLANAR:
             return False
         core_lat = pts[blob.core] @ lat
-        low, high = np.percentile(core_lat, (2, 98))
+        low, high = percentiles(core_lat, (2, 98))
         if high - low > TORSO_WIDTH:
             return False
         return True
@@ -436,7 +437,7 @@ class Scene:
 def _signature(view, mask):
     """A group's pixel count, pixel box and median depth."""
     ys, xs = np.nonzero(mask)
-    return len(ys), ys.min(), ys.max(), xs.min(), xs.max(), float(np.median(view.z[ys, xs]))
+    return len(ys), ys.min(), ys.max(), xs.min(), xs.max(), median(view.z[ys, xs])
 
 
 def _same_group(a, b):
