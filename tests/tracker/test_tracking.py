@@ -190,3 +190,20 @@ def test_a_hand_joined_to_another_users_blob_goes_to_the_user_it_fits():
     # blobs whose boxes stay apart keep their own points
     b_far = b_pts + np.array([1.5, 0.0, 0.0])
     assert _shared_points([(blob(a_pts, 0), a), (blob(b_far, 1), b)]) == {}
+
+
+def test_a_pelvis_half_turned_against_the_chest_gets_its_legs_swapped():
+    """Hips and shoulders pointing opposite ways cannot be: the side less turned to the sensor
+    (legs or arms) was taken for the other, and is swapped; a user turned away whole keeps
+    their pose."""
+    from zzavatar_addon.tracker.body import F, BodyShape
+    from zzavatar_addon.tracker.user import _SWAP_ARMS, _SWAP_LEGS, _half_turned
+    up = np.array([0.0, 1.0, 0.0])
+    x = BodyShape(0.9).rest + np.array([0.0, -1.4, 2.8])     # facing the sensor
+    assert x[F["HIP_LEFT"], 0] < x[F["HIP_RIGHT"], 0]          # the user's left at -x
+    assert _half_turned(x, up) is None
+    assert _half_turned(x[_SWAP_LEGS], up) is _SWAP_LEGS
+    assert _half_turned(x[_SWAP_ARMS], up) is _SWAP_ARMS
+    assert np.array_equal(x[_SWAP_LEGS][_SWAP_LEGS], x)
+    turned = x * np.array([-1.0, 1.0, 1.0])                     # mirrored: turned away, consistent
+    assert _half_turned(turned, up) is None

@@ -8,7 +8,7 @@ from ..core.skeleton import INDEX, JOINTS
 from ..motion.sample import INFERRED, NOT_TRACKED, TRACKED, PoseSample
 from .body import CAP_A, CAP_B, CAPSULES, CAP_R, F, FIT_INDEX, PAIR_A, PAIR_B, PAIR_IS_BONE, BodyShape, full_skeleton
 from .calibrate import detect_tpose, measure_radii, shape_from_tpose
-from .detect import initial_pose
+from .detect import body_axes, initial_pose
 from .fit import FitJob, closest_on_capsules, fit_many
 
 MAX_POINTS = 700            # points of the person the fit uses per frame
@@ -84,6 +84,31 @@ def _inside(camera, x):
     uv = camera.project(x)
     return ((uv[:, 0] >= MARGIN) & (uv[:, 0] < camera.width - MARGIN) & (uv[:, 1] >= MARGIN)
             & (uv[:, 1] < camera.height - MARGIN) & (x[:, 2] > 0.3))
+
+
+def _swap(*names):
+    order = np.arange(len(F))
+    for j in names:
+        order[[F[f"{j}_LEFT"], F[f"{j}_RIGHT"]]] = F[f"{j}_RIGHT"], F[f"{j}_LEFT"]
+    return order
+
+
+_SWAP_LEGS = _swap("HIP", "KNEE", "ANKLE", "FOOT")
+_SWAP_ARMS = _swap("SHOULDER", "ELBOW", "WRIST", "INDEX")
+
+
+def _half_turned(x, up):
+    """When the hips' left-right axis points against the shoulders' (across up): the joint
+    order (21,) that swaps the side less turned to the sensor (the other faces it, as users
+    do), else None."""
+    _, lat = body_axes(up)
+    hips = x[F["HIP_LEFT"]] - x[F["HIP_RIGHT"]]
+    chest = x[F["SHOULDER_LEFT"]] - x[F["SHOULDER_RIGHT"]]
+    if float(hips @ chest - (hips @ up) * (chest @ up)) >= 0.0:
+        return None
+    # facing the sensor, the user's left lies towards -lat
+    facing = lambda v: -float(v @ lat) / max(float(np.linalg.norm(v)), 1e-9)   # noqa: E731
+    return _SWAP_LEGS if facing(hips) < facing(chest) else _SWAP_ARMS
 
 
 def _cost(stats):
@@ -251,6 +276,11 @@ class User:
         best, q, blob, timestamp = plan.best, plan.jobs[0].q, plan.blob, plan.timestamp
         self.usual_cost += COST_EMA * (best[0] - self.usual_cost)
         _, x, support, st = best
+        swap = _half_turned(x, self.up)
+        if swap is not None:
+            # no one turns the pelvis half round against the chest: the legs or the arms were
+            # mistaken for the other side, and the fit never recovers from it alone
+            x, self.x = x[swap], self.x[swap]
         self.x_prev, self.x = self.x, x
         self.support = support
         self.quality = st["inlier_share"]
