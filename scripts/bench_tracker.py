@@ -51,7 +51,10 @@ from zzavatar_addon.tracker.frames import to_metres  # noqa: E402
 from zzavatar_addon.tracker.tracker import Tracker  # noqa: E402
 
 START, END = "<!-- tracker:start -->", "<!-- tracker:end -->"
-SEQUENCES = ("walk", "wave", "jacks", "jumps", "upper", "two", "three", "leave")
+SEQUENCES = ("walk", "wave", "jacks", "jumps", "upper", "two", "three", "leave",
+             "two-1", "two-2", "two-3", "three-1", "three-2", "three-3")
+# the touching scenes again with other sensor noise and spacing: (seed, centres apart m)
+VARIANTS = {"1": (1, 0.5), "2": (2, 0.45), "3": (3, 0.55)}
 COLD = 5                  # frames a real frame is fed from a cold start
 SPEED_FRAMES = 40         # frames timed per real frame after the cold start
 LEARNT = 70               # frames after which a still room is background (scene.learn: 60)
@@ -113,6 +116,13 @@ def make_sequence(name, data, frames):
         return synthetic.upper_body(data, frames=frames)
     if name in ("two", "three"):
         return synthetic.touching(data, 2 if name == "two" else 3, frames=frames)
+    if name.startswith(("two-", "three-")):
+        kind, variant = name.split("-")
+        seed, apart = VARIANTS[variant]
+        seq = synthetic.touching(data, 2 if kind == "two" else 3, frames=frames, seed=seed, apart=apart)
+        seq.name = f"{seq.name} (seed {seed}, {apart} m)"
+        seq.info["note"] = f"as {kind}, sensor noise seed {seed}, centres {apart} m apart"
+        return seq
     return synthetic.render_sequence(name, data, frames=frames)
 
 

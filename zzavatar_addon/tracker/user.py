@@ -133,37 +133,44 @@ class Plan:
 
 
 def update_users(plans, params, camera, floor=None):
-    """Fit every user's points for this frame, the users' fits batched (fit_many), and take
-    each one's best: from the prediction; from the parts found where the prediction explains
-    the points worse than usual; then with each arm really lost reaching into the points the
-    fit leaves unexplained (see User._arm_start)."""
-    for round_ in range(max((len(p.jobs) for p in plans), default=0)):
-        _fit_round([(p, p.jobs[round_], p.iterations) for p in plans if round_ < len(p.jobs)
-                    and (p.best is None or p.best[0] >= WELL_EXPLAINED * p.user.usual_cost)], params)
-    lost = []
-    for p in plans:
-        far = np.abs(p.best[3]["dist"]) > REPAIR_FAR
-        if p.user.frames > 0 and far.sum() >= REPAIR_POINTS:
-            lost.append((p, p.jobs[0].q[far]))
-    for chain in (CHAINS[0], CHAINS[2]):
+    """Fit every user's points for this frame and take each one's best. A user's fits follow
+    one another (see _fits); the users' are batched (fit_many), each user's next fit in the
+    round after its last."""
+    steps = [(p, _fits(p)) for p in plans]
+    while steps:
         todo = []
-        for p, far in lost:
-            start = p.user._arm_start(p.best[1], far, chain, p.seen)
-            if start is not None:
-                todo.append((p, replace(p.jobs[0], x0=start), TRACK_ITERATIONS))
-        _fit_round(todo, params)
+        for p, fits in steps:
+            job = next(fits, None)
+            if job is not None:
+                todo.append((p, fits) + job)
+        for iters in sorted({t[3] for t in todo}):
+            group = [t for t in todo if t[3] == iters]
+            for (p, *_), fit in zip(group, fit_many([t[2] for t in group], params, iters)):
+                c = _cost(fit[2])
+                if p.best is None or c < p.best[0]:
+                    p.best = (c,) + fit
+        steps = [t[:2] for t in todo]
     for p in plans:
         p.user.finish(p, camera, floor)
 
 
-def _fit_round(todo, params):
-    """Fit the (plan, FitJob, iterations) given, batched by iterations; each plan keeps its best."""
-    for iters in sorted({t[2] for t in todo}):
-        group = [t for t in todo if t[2] == iters]
-        for (p, _, _), fit in zip(group, fit_many([t[1] for t in group], params, iters)):
-            c = _cost(fit[2])
-            if p.best is None or c < p.best[0]:
-                p.best = (c,) + fit
+def _fits(p):
+    """One user's fits this frame as (FitJob, iterations), each taken when the one before is
+    done (p.best: the best so far): from the prediction; from the parts found, while the
+    points are explained worse than usual; then each arm really lost reaching into the points
+    the fit leaves unexplained (see User._arm_start), the left, then the right."""
+    for job in p.jobs:
+        if p.best is not None and p.best[0] < WELL_EXPLAINED * p.user.usual_cost:
+            break                         # the prediction explains the points as usual: no second try
+        yield job, p.iterations
+    far = np.abs(p.best[3]["dist"]) > REPAIR_FAR
+    if p.user.frames == 0 or far.sum() < REPAIR_POINTS:
+        return
+    q_far = p.jobs[0].q[far]
+    for chain in (CHAINS[0], CHAINS[2]):
+        start = p.user._arm_start(p.best[1], q_far, chain, p.seen)
+        if start is not None:
+            yield replace(p.jobs[0], x0=start), TRACK_ITERATIONS
 
 
 class User:
