@@ -267,7 +267,7 @@ def fit_many(jobs, params=FitParams, iterations=None):
         diag = out[:, :_M * _M:_M + 1]
         diag += w_prior
         g += (x - prior).reshape(nb, -1) * w_prior
-        diag += params.damping * (diag.mean(1, keepdims=True) + 1.0)
+        diag += params.damping * (diag.sum(1, keepdims=True) / _M + 1.0)      # (np.mean's wrapper costs)
         step = np.linalg.solve(H, -g[..., None]).reshape(nb, N_FIT, 3)
         mx = np.abs(step).max((1, 2))
         step *= np.where(mx > 0.15, 0.15 / np.maximum(mx, 1e-300), 1.0)[:, None, None]

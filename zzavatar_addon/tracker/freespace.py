@@ -38,6 +38,9 @@ class Pulls:
 
     def targets(self, s):
         """Targets (B, S, 3) for the fits' axis samples s (B, S, 3)."""
+        if len(self.groups) == 1 and len(self.groups[0][0]) == len(s):      # the usual case
+            _, frames, on = self.groups[0]
+            return self._pull(s, self.radii.ravel(), frames, on)
         out = s.copy()
         for idx, frames, on in self.groups:
             out[idx] = self._pull(s[idx], self.radii[idx].ravel(), frames, on)

@@ -26,7 +26,7 @@ PART_SIGMA = {"head": 0.05, "hand": 0.05, "elbow": 0.09, "shoulder": 0.1, "foot"
 SUPPORTED = 4               # points within 5 cm of a capsule for its joints to count as seen
 HOLD_SECONDS = 0.5          # an unseen joint seen this recently is reported inferred
 LOST_FRAMES = 15            # frames without a matching person before a user is dropped
-SURFACE_BLOCK = 256         # points measured at once (small temporaries stay in the cache)
+SURFACE_BLOCK = 1024        # points measured to a body at once (256: 1.01-1.02x slower for two or three people)
 MARGIN = 2                  # pixels: a joint this near the image border is not in the picture
 
 _KIND = {"HEAD": "head", "INDEX": "hand", "WRIST": "hand", "ELBOW": "elbow", "SHOULDER": "shoulder",
