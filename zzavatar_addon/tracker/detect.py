@@ -13,6 +13,7 @@ import numpy as np
 from .body import F, FIT_INDEX, REST
 from ..core.geodesic import FAR
 from ..core.quantiles import percentiles
+from ..core.vectors import norms
 
 CORE_DEPTH = 0.08        # m from the silhouette's edge: the torso's core
 LIMB_MIN = 0.2           # m beyond the torso and the limbs found: shorter bumps are not limbs
@@ -253,7 +254,7 @@ def initial_pose(parts, up, lat):
         curve = limb.curve
         # the hand is the limb's point farthest from the shoulder: a hand resting on the hip
         # is nearer the torso geodesically than the elbow is, but not in space
-        far = limb.points[np.argmax(np.linalg.norm(limb.points - root, axis=1))]
+        far = limb.points[np.argmax(norms(limb.points - root))]
         end = curve[-1]
         if np.linalg.norm(far - root) > np.linalg.norm(end - root) + FAR_HAND:
             tip_point = far

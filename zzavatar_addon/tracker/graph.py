@@ -6,6 +6,7 @@ surface, so a hand stays far from the torso even when the arm is bent in front o
 import numpy as np
 
 from ..core.geodesic import Graph
+from ..core.vectors import norms, squared_norms
 
 BRIDGE_STRIDE = 8           # main-part nodes sampled when looking for a fragment's nearest
 BLOCK_PAIRS = 1 << 17       # point-target pairs measured at once (bounds the distance matrix)
@@ -32,7 +33,7 @@ class SurfaceGraph(Graph):
             b_list.append(b[ok])
         a = np.concatenate(a_list)
         b = np.concatenate(b_list)
-        length = np.linalg.norm(self.points[a] - self.points[b], axis=1)
+        length = norms(self.points[a] - self.points[b])
         keep = length < np.minimum(max_step[ys[a], xs[a]], max_step[ys[b], xs[b]])
         self.n = n
         self._link(a[keep], b[keep], length[keep])
@@ -85,7 +86,7 @@ def _nearest(points, targets):
     d2 = np.empty(len(points))
     rows = max(1, BLOCK_PAIRS // max(len(targets), 1))
     for s in range(0, len(points), rows):
-        block = ((points[s:s + rows, None, :] - targets[None]) ** 2).sum(-1)
+        block = squared_norms(points[s:s + rows, None, :] - targets[None])
         index[s:s + rows] = np.argmin(block, 1)
         d2[s:s + rows] = block[np.arange(len(block)), index[s:s + rows]]
     return index, d2
@@ -122,8 +123,8 @@ def inner(mask, points, max_step, focal, depth):
     the image border is no edge."""
     h, w = mask.shape
     lx = mask[:, 1:] & mask[:, :-1] & (
-        np.linalg.norm(points[:, 1:] - points[:, :-1], axis=-1) < max_step[:, 1:])
-    ly = mask[1:] & mask[:-1] & (np.linalg.norm(points[1:] - points[:-1], axis=-1) < max_step[1:])
+        norms(points[:, 1:] - points[:, :-1]) < max_step[:, 1:])
+    ly = mask[1:] & mask[:-1] & (norms(points[1:] - points[:-1]) < max_step[1:])
     z = points[..., 2]
     need = np.where(mask, depth * focal / np.maximum(z, 1e-3), 0.0)   # steps to survive
     alive = mask.copy()

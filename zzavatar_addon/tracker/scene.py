@@ -8,6 +8,7 @@ import numpy as np
 from .floor import fit_floor_ransac, floor_from_gravity
 from ..core.geodesic import first_node_order, min_labels, roots
 from ..core.quantiles import median, percentiles
+from ..core.vectors import norms
 from .graph import SurfaceGraph, fill_holes, inner
 from .detect import CORE_DEPTH, body_axes, find_parts, label_limbs
 
@@ -86,7 +87,7 @@ def label_components(mask, points, max_step):
     for sl_a, sl_b in (((slice(None), slice(0, -1)), (slice(None), slice(1, None))),
                        ((slice(0, -1), slice(None)), (slice(1, None), slice(None)))):
         both = mask[sl_a] & mask[sl_b]
-        close = np.linalg.norm(points[sl_a] - points[sl_b], axis=-1) < max_step[sl_a]
+        close = norms(points[sl_a] - points[sl_b]) < max_step[sl_a]
         e = both & close
         edges_a.append(idx[sl_a][e])
         edges_b.append(idx[sl_b][e])

@@ -5,6 +5,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..core.skeleton import INDEX, JOINTS
+from ..core.vectors import norms
 from ..motion.sample import INFERRED, NOT_TRACKED, TRACKED, PoseSample
 from .body import CAP_A, CAP_B, CAPSULES, CAP_R, F, FIT_INDEX, PAIR_A, PAIR_B, PAIR_IS_BONE, BodyShape, full_skeleton
 from .calibrate import detect_tpose, measure_radii, shape_from_tpose
@@ -309,12 +310,12 @@ class User:
             return None
         shoulder = x[chain[0]]
         reach = np.linalg.norm(np.diff(x[chain], axis=0), axis=1).sum()
-        near = np.linalg.norm(far - shoulder, axis=1) < reach
+        near = norms(far - shoulder) < reach
         if near.sum() < REPAIR_POINTS:
             return None
         pts = far[near]
         # the hand at the unexplained points farthest from the shoulder, the elbow between
-        tip = pts[np.argsort(np.linalg.norm(pts - shoulder, axis=1))[-max(3, len(pts) // 5):]].mean(0)
+        tip = pts[np.argsort(norms(pts - shoulder))[-max(3, len(pts) // 5):]].mean(0)
         start = x.copy()
         lengths = np.linalg.norm(np.diff(x[chain], axis=0), axis=1)
         d = tip - shoulder
