@@ -52,6 +52,16 @@ def test_two_touching_people_get_their_own_ids_nearest_first():
     assert np.max(errs) < 0.1 and np.mean(errs, axis=0).max() < 0.08, errs
 
 
+def test_three_touching_people_keep_one_id_each():
+    """Three people shoulder to shoulder, the third turned, an arm held across the body (the
+    torso's core cut into chest and hips, the hips beside the middle person's): one id each."""
+    from zzavatar_addon.evaluation.synthetic import touching
+    data = shared_file("bvh", "cmu_13_26_wave.bvh").parents[1]
+    res = run(touching(data, 3, frames=36))
+    ids = [r["ids"] for r in res]
+    assert [len(i) for i in ids] == [1, 1, 1] and len({i[0] for i in ids}) == 3, ids
+
+
 def test_upper_body_view_legs_not_tracked():
     # the sensor 1.4 m up, the person 1.25 m away: head to hips in view
     tr = Tracker()

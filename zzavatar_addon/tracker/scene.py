@@ -325,7 +325,7 @@ class Scene:
         if len(torsos) == 0:
             return []
         torsos = self._torsos(g, lab, torsos, area)
-        cores = [np.flatnonzero(lab == t) for t in torsos]
+        cores = [np.flatnonzero(np.isin(lab, t)) for t in torsos]
         if len(cores) == 1:
             return [self._blob(view, mask, g, border, step, cores[0])]
         dist, pred = g.dijkstra(np.concatenate(cores))
@@ -354,21 +354,26 @@ class Scene:
         return out
 
     def _torsos(self, g, lab, torsos, area):
-        """The cores that are torsos of different people: as big as half the largest, beside
-        it rather than below it (a thigh's core lies under its torso)."""
+        """The cores of each person's torso (lists of core labels): a share of the largest,
+        beside every other person's torso rather than below it. A core under another joins it
+        (a thigh's core; a person's hips cut from their chest by an arm held across, which with
+        three people touching may lie beside the largest core, a neighbour's)."""
         up = self.up()
         big = torsos[np.argmax(area[torsos])]
         centres = {t: g.points[lab == t].mean(0) for t in torsos}
-        keep = [big]
+        keep = [[big]]
         for t in torsos:
             if t == big or area[t] < TORSO_SHARE * area[big]:
                 continue
-            off = centres[t] - centres[big]
-            rise = abs(off @ up)
-            beside = np.linalg.norm(off - up * (off @ up))
-            if beside > TORSO_APART and rise < beside:
-                keep.append(t)
-        return np.array(keep)
+            off = centres[t] - np.array([centres[k[0]] for k in keep])
+            rise = np.abs(off @ up)
+            beside = np.linalg.norm(off - np.outer(off @ up, up), axis=1)
+            apart = (beside > TORSO_APART) & (rise < beside)
+            if apart.all():
+                keep.append([t])
+            else:
+                keep[int(np.argmin(np.where(apart, np.inf, np.hypot(rise, beside))))].append(t)
+        return keep
 
     @staticmethod
     def _blob(view, mask, g, border, step, core):

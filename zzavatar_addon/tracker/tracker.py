@@ -13,7 +13,7 @@ from .scene import Scene, box_gap
 from .user import LOST_FRAMES, User, found_parts, update_users
 
 MAX_USERS = 6
-MATCH_DISTANCE = 0.45       # m between a user's last torso centre and a person's, to be the same
+MATCH_DISTANCE = 0.45       # m across the floor between a user's last torso centre and a person's, to be the same
 NEW_USER_APART = 0.35      # m between a new person's torso and every user's at least
 MIN_LIMBS_TO_START = 2      # a new person needs a head, or two hands or feet, beside the torso
 POOL_GAP = 0.05            # m between two users' boxes for their points to be shared out together
@@ -60,7 +60,7 @@ class Tracker:
         view = self.scene.view(z)
         blobs = self.scene.people(view, gravity)
         up, lat = body_axes(self.scene.up())
-        matched = self._match(blobs)
+        matched = self._match(blobs, up)
         shared = _shared_points(matched)
         followed = {blob.group for blob, user in matched if user is not None}
         # the users followed first, then the new ones (checked against this frame's fits)
@@ -103,14 +103,16 @@ class Tracker:
                        if samples else "no user")
         return samples
 
-    def _match(self, blobs):
-        """(blob, user or None) pairs: each blob with the user whose torso was nearest."""
+    def _match(self, blobs, up):
+        """(blob, user or None) pairs: each blob with the user whose torso was nearest, measured
+        across the floor (an arm held across the body moves the torso's core up or down)."""
         pairs, free_users = [], dict(self.users)
         cand = []
         for bi, b in enumerate(blobs):
             for uid, u in free_users.items():
                 if u.centre is not None:
-                    cand.append((float(np.linalg.norm(b.centre - u.centre)), bi, uid))
+                    off = b.centre - u.centre
+                    cand.append((float(np.linalg.norm(off - up * (off @ up))), bi, uid))
         cand.sort()
         used_b, used_u, owner = set(), set(), {}
         for dist, bi, uid in cand:
