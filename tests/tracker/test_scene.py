@@ -120,3 +120,16 @@ def test_a_group_without_a_person_is_analysed_again_only_when_it_changes(monkeyp
         assert [u for u, _, _ in a] == [u for u, _, _ in b]
         for (_, pa, sa), (_, pb, sb) in zip(a, b):
             assert np.array_equal(sa, sb) and np.allclose(pa, pb, equal_nan=True, atol=0)
+
+
+def test_a_forearm_cut_off_by_a_depth_jump_stays_with_its_person():
+    """A forearm held up in front of the body, away from it in depth: a component as big as a
+    small person's part but with no torso's core, whose points go with the person beside it."""
+    arm = box_mesh((0.32, 0.35, 2.55), (0.1, 0.42, 0.08))
+    raw, _, _ = scene_frame([(0.0, 2.8, 0.9, arms_down(80))], extra=arm)
+    alone, _, _ = scene_frame([], extra=arm, room=False)
+    scene, view = _view(raw)
+    blobs = scene.people(view)
+    assert len(blobs) == 1
+    on_arm = _view(alone)[1].valid & view.valid
+    assert on_arm.sum() > 40 and blobs[0].mask[on_arm].mean() > 0.9

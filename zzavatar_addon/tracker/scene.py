@@ -18,7 +18,8 @@ FLOOR_MARGIN = 0.05         # m above the floor plane: still floor
 FLOOR_EVERY = 30            # frames between floor fits
 FLOOR_RETRY = 5             # ... while none is found (a close, upper-body view may never show one)
 GRAPH_NODES = 2600          # a blob larger than this is analysed on every other pixel
-MIN_BLOB = 0.03             # m^2 of surface: smaller components are noise or fragments
+MIN_BLOB = 0.03             # m^2 of surface: smaller components are noise or fragments ...
+LIMB_AREA = 0.12            # ... and smaller ones without a torso's core (an arm cut off by a depth jump)
 FRAGMENT_MIN = 0.0015       # m^2: a fragment at least this big may be a hand or a forearm
 FRAGMENT_BLOB_SAMPLES, FRAGMENT_SAMPLES = 400, 40   # points compared between a blob and a fragment
 OCCLUDED_GAP, OCCLUDED_DEPTH = 0.3, 0.3   # m: parts of one person cut apart by an occluder
@@ -210,12 +211,17 @@ class Scene:
         on = lab >= 0
         z = view.z.ravel()[on]
         area = np.bincount(lab[on], weights=(z / view.camera.fx) ** 2, minlength=count)
-        big = np.flatnonzero(area >= MIN_BLOB)
+        # a component of a limb's size without a torso's core (a forearm raised in front of
+        # the body, cut off by its depth jump) is a fragment too: on its own it is no person,
+        # and its points were lost
+        limb = (area >= MIN_BLOB) & (area < LIMB_AREA)
+        limb[limb] = [not _has_core(view, labels, c) for c in np.flatnonzero(limb)]
+        big = np.flatnonzero((area >= MIN_BLOB) & ~limb)
         if not len(big):
             return []
         members = {int(b): [int(b)] for b in big}
         owner = self._join_occluded(view, lab, on, big, members)
-        small = np.flatnonzero((area < MIN_BLOB) & (area >= FRAGMENT_MIN))
+        small = np.flatnonzero((area < MIN_BLOB) & (area >= FRAGMENT_MIN) | limb)
         if len(small):
             pts = view.points.reshape(-1, 3)[on]
             lab_on = lab[on]
@@ -438,6 +444,18 @@ class Scene:
         learn = (self._count >= stable_frames) & ~m
         upd = learn & (z > self.background)
         self.background[upd] = z[upd]
+
+
+def _has_core(view, labels, c):
+    """Whether component c of labels holds a torso's core (CORE_DEPTH from its edges and depth
+    jumps, TORSO_AREA of it), eroded within its box."""
+    ys, xs = np.nonzero(labels == c)
+    box = (slice(max(int(ys.min()) - 1, 0), int(ys.max()) + 2),
+           slice(max(int(xs.min()) - 1, 0), int(xs.max()) + 2))
+    focal = view.camera.fx
+    z = view.z[box]
+    core = inner(labels[box] == c, view.points[box], max_link(z, focal), focal, CORE_DEPTH)
+    return float(((z[core] / focal) ** 2).sum()) >= TORSO_AREA
 
 
 def _signature(view, mask):
