@@ -62,6 +62,35 @@ def test_three_touching_people_keep_one_id_each():
     assert [len(i) for i in ids] == [1, 1, 1] and len({i[0] for i in ids}) == 3, ids
 
 
+def test_a_user_started_too_small_grows_to_the_stature_measured():
+    from zzavatar_addon.tracker.body import BodyShape, F
+    from zzavatar_addon.tracker.user import User
+    x = BodyShape(0.7).rest
+    user = User(1, x, np.ones(len(F), bool), 0.7, np.array([0.0, 1.0, 0.0]), 0.0)
+    grown = [user.measured_stature(s) for s in (1.74, 1.72, 1.3, 1.75, 1.73, 1.71, 1.74)]
+    assert grown == [False] * 6 + [True] and abs(user.shape.stature - 1.73) < 0.03
+    for s in (1.4, 1.35, 1.45, 1.4, 1.38, 1.42, 1.4):       # a crouch measures short: no shrinking
+        assert not user.measured_stature(s)
+    assert abs(user.shape.stature - 1.73) < 0.03
+
+
+def test_a_person_turned_away_with_an_arm_across_is_fitted_again():
+    """Turned 50-60 degrees from the sensor, an arm across the body: the first skeleton is too
+    small and the fit folds (the head down on the shoulders); the stature measured later and
+    the head found again and again far from the fitted one restart it."""
+    from zzavatar_addon.evaluation.synthetic import make_motion, render_scene
+    data = shared_file("bvh", "cmu_13_26_wave.bvh").parents[1]
+    m = make_motion("wave_late", data)
+    m.root = m.root.copy()
+    m.root[:, 0] -= m.root[0, 0]
+    m.root[:, 2] += 2.8 - m.root[0, 2]
+    seq = render_scene("turned", [(m, 0.88, (0.0, 0.0))], seed=5)
+    res = run(seq)[0]
+    head = [np.linalg.norm(s.positions[INDEX["HEAD"]] - seq.truth[i, 0, INDEX["HEAD"]])
+            for i, s in enumerate(res["samples"]) if s is not None and i >= len(seq.raw) // 2]
+    assert res["ids"] == [1] and np.mean(head) < 0.25, np.mean(head)      # 0.36 m when never restarted
+
+
 def test_upper_body_view_legs_not_tracked():
     # the sensor 1.4 m up, the person 1.25 m away: head to hips in view
     tr = Tracker()

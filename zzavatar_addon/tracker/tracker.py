@@ -18,6 +18,8 @@ NEW_USER_APART = 0.35      # m between a new person's torso and every user's at 
 MIN_LIMBS_TO_START = 2      # a new person needs a head, or two hands or feet, beside the torso
 POOL_GAP = 0.05            # m between two users' boxes for their points to be shared out together
 REFUSED_RETRY = 3           # frames before a person refused as a new user is looked at again ...
+LOST_HEAD = 0.2             # m between a head found and the fitted one ...
+LOST_DETECTIONS = 3         # ... on this many detections in a row: the fit is lost
 REFUSED_NEAR = 0.1          # m: ... while their torso stays this near where it was refused
 
 
@@ -38,6 +40,7 @@ class Tracker:
         self.status = "no user"
         self._keep = None
         self._refused = []          # (torso centre, scene frame, headed) of recent refusals
+        self._off_head = {}         # user id: detections in a row of a head far from the fitted one
 
     def reset(self):
         """Forget every user, the floor and the background."""
@@ -45,6 +48,7 @@ class Tracker:
         self.scene.reset()
         self.status = "no user"
         self._refused = []
+        self._off_head = {}
 
     def process(self, depth, unit, timestamp=0.0, gravity=None):
         """Track one frame; returns a PoseSample per user seen in it, nearest first."""
@@ -78,6 +82,13 @@ class Tracker:
                 if q is None:
                     q = user.points(blob.graph.points)
                 found = user.targets(blob, up, lat, self.scene)
+                if not new and found is not None:
+                    self._check_lost(user, found)
+                    # a user grown to the stature measured is fitted again from the parts found
+                    # (a body fitted too small is often folded too)
+                    stature = getattr(blob.parts, "stature", None)
+                    if stature and user.measured_stature(stature):
+                        user.restart(found[1])
                 fitting.append(user.plan(blob, FreeSpace(view.camera, view.z, blob.mask), q, found, timestamp))
             update_users(fitting, self.params, view.camera, self.scene.floor)
             plans += fitting
@@ -98,10 +109,24 @@ class Tracker:
                 self.users[uid].missed += 1
                 if self.users[uid].missed > LOST_FRAMES:
                     del self.users[uid]
+                    self._off_head.pop(uid, None)
         samples.sort(key=lambda s: s.positions[1, 2])
         self.status = (f"tracking {len(samples)} user{'s' if len(samples) != 1 else ''}"
                        if samples else "no user")
         return samples
+
+    def _check_lost(self, user, found):
+        """Restart a user's fit from the parts found in this frame when a head was found far
+        from the fitted one on LOST_DETECTIONS detections in a row: the fit folded into a
+        wrong pose (the head down on the shoulders) that its own iterations never leave."""
+        _, x, seen = found
+        head = F["HEAD"]
+        off = bool(seen[head]) and np.linalg.norm(user.predicted()[head] - x[head]) > LOST_HEAD
+        count = self._off_head.get(user.id, 0) + 1 if off else 0
+        if count >= LOST_DETECTIONS:
+            user.restart(x)
+            count = 0
+        self._off_head[user.id] = count
 
     def _match(self, blobs, up):
         """(blob, user or None) pairs: each blob with the user whose torso was nearest, measured

@@ -9,7 +9,7 @@ from ..core.vectors import norms
 from ..motion.sample import INFERRED, NOT_TRACKED, TRACKED, PoseSample
 from .body import CAP_A, CAP_B, CAPSULES, CAP_R, F, FIT_INDEX, PAIR_A, PAIR_B, PAIR_IS_BONE, BodyShape, full_skeleton
 from .calibrate import detect_tpose, measure_radii, shape_from_tpose
-from .detect import body_axes, initial_pose
+from .detect import TEMPLATE_STATURE, body_axes, initial_pose
 from .fit import FitJob, closest_on_capsules, fit_many
 
 MAX_POINTS = 700            # points of the person the fit uses per frame
@@ -29,6 +29,8 @@ HOLD_SECONDS = 0.5          # an unseen joint seen this recently is reported inf
 LOST_FRAMES = 15            # frames without a matching person before a user is dropped
 SURFACE_BLOCK = 1024        # points measured to a body at once (256: 1.01-1.02x slower for two or three people)
 MARGIN = 2                  # pixels: a joint this near the image border is not in the picture
+STATURE_SAMPLES = 7         # statures measured on the body before the user grows to their median ...
+STATURE_OFF = 0.1           # ... when it is this share above the user's
 
 _KIND = {"HEAD": "head", "INDEX": "hand", "WRIST": "hand", "ELBOW": "elbow", "SHOULDER": "shoulder",
          "FOOT": "foot", "ANKLE": "foot", "KNEE": "knee", "TORSO": "torso", "NECK": "head"}
@@ -195,6 +197,7 @@ class User:
         self.support = np.zeros(len(CAPSULES), np.int64)
         self.centre = None
         self.quality = 0.0
+        self.statures = []               # the last statures measured on the body parts found
 
     # ------------------------------------------------------------------ per frame
     def points(self, q):
@@ -330,6 +333,37 @@ class User:
         start[chain[3]] = tip
         start[chain[2]] = tip + (start[chain[1]] - tip) * (lengths[2] / max(lb, 1e-6))
         return start
+
+    def restart(self, x):
+        """Fit again from joints x (21, 3) as on a first frame, keeping the id and the body's
+        measurements (the fit was lost)."""
+        self.x, self.x_prev = x.copy(), x.copy()
+        self.frames = 0
+        self.usual_cost = 0.0
+
+    def measured_stature(self, stature):
+        """A stature measured on this frame's body parts (the head found, the feet on the floor).
+        A user started too small (half hidden by a neighbour, turned away) grows to the median
+        of the last few and measures their bones again; never shrinks (a crouch measures short);
+        a T-pose's measurement is kept. True when the user grew."""
+        if self.calibrated:
+            return False
+        self.statures = self.statures[1 - STATURE_SAMPLES:] + [stature]
+        scale = float(np.clip(np.median(self.statures) / TEMPLATE_STATURE, 0.6, 1.15))
+        if len(self.statures) < STATURE_SAMPLES or scale <= self.scale * (1.0 + STATURE_OFF):
+            return False
+        ratio = scale / self.scale
+        radii = self.shape.radii * ratio
+        self.shape = BodyShape(scale)
+        self.shape.radii = radii
+        self.scale = scale
+        self.length_samples = []
+        self.statures = []
+        # the pose grows about the torso (the fit then puts it on the points)
+        centre = self.x[F["TORSO"]]
+        self.x = centre + (self.x - centre) * ratio
+        self.x_prev = centre + (self.x_prev - centre) * ratio
+        return True
 
     def _calibrate(self, q, floor):
         """The optional T-pose calibration: stature and arm span measured when the user holds it."""
