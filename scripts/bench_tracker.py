@@ -55,6 +55,7 @@ SEQUENCES = ("walk", "wave", "jacks", "jumps", "upper", "two", "three", "leave",
              "two-1", "two-2", "two-3", "three-1", "three-2", "three-3")
 # the touching scenes again with other sensor noise and spacing: (seed, centres apart m)
 VARIANTS = {"1": (1, 0.5), "2": (2, 0.45), "3": (3, 0.55)}
+PASSES = 3                # each timed this many times, the best kept
 COLD = 5                  # frames a real frame is fed from a cold start
 SPEED_FRAMES = 40         # frames timed per real frame after the cold start
 LEARNT = 70               # frames after which a still room is background (scene.learn: 60)
@@ -82,24 +83,26 @@ def real_frames(data):
 def bench_real(path):
     depth, unit = read_depth(path)
     frame = depth[::2, ::2]
-    tr = Tracker()
-    first, out = None, []
-    for k in range(COLD):
-        out = tr.process(frame, unit, k / 30)
-        if out and first is None:
-            first = k
-    t = time.perf_counter()
-    for k in range(COLD, COLD + SPEED_FRAMES):
-        tr.process(frame, unit, k / 30)
-    fps = SPEED_FRAMES / (time.perf_counter() - t)
-    # the same frame on: once the background learner has taken the still room (a real room's
-    # walls and furniture, in the PCL cloud), only the people are left to analyse
-    for k in range(COLD + SPEED_FRAMES, LEARNT):
-        tr.process(frame, unit, k / 30)
-    t = time.perf_counter()
-    for k in range(LEARNT, LEARNT + SPEED_FRAMES):
-        later = tr.process(frame, unit, k / 30)
-    fps_learnt = SPEED_FRAMES / (time.perf_counter() - t)
+    fps = fps_learnt = 0.0
+    for _ in range(PASSES):                 # the best pass's frame rates (the skeletons are the same)
+        tr = Tracker()
+        first, out = None, []
+        for k in range(COLD):
+            out = tr.process(frame, unit, k / 30)
+            if out and first is None:
+                first = k
+        t = time.perf_counter()
+        for k in range(COLD, COLD + SPEED_FRAMES):
+            tr.process(frame, unit, k / 30)
+        fps = max(fps, SPEED_FRAMES / (time.perf_counter() - t))
+        # the same frame on: once the background learner has taken the still room (a real
+        # room's walls and furniture, in the PCL cloud), only the people are left to analyse
+        for k in range(COLD + SPEED_FRAMES, LEARNT):
+            tr.process(frame, unit, k / 30)
+        t = time.perf_counter()
+        for k in range(LEARNT, LEARNT + SPEED_FRAMES):
+            later = tr.process(frame, unit, k / 30)
+        fps_learnt = max(fps_learnt, SPEED_FRAMES / (time.perf_counter() - t))
     res = {"first": first, "users": len(out), "users later": len(later), "fps": fps,
            "fps learnt": fps_learnt, "unit": unit}
     if out:
@@ -134,12 +137,19 @@ def in_view(seq):
     return (uv[..., 0] >= 0) & (uv[..., 0] < cam.width) & (uv[..., 1] >= 0) & (uv[..., 1] < cam.height)
 
 
-def bench_sequence(seq):
+def bench_sequence(seq, passes=None):
     inside = in_view(seq)
     # frames count for a person when at least their head and torso are in view; the joints
     # out of the picture (the legs of a close view) are left out of the error
     visible = inside[..., INDEX["HEAD"]] & inside[..., INDEX["TORSO"]]
-    return run(seq, visible=visible, joints=inside)
+    results = run(seq, visible=visible, joints=inside)
+    # the same frames tracked again from a cold start give the same skeletons; the frame rate
+    # is the best pass's (this shared machine's speed wanders by a third within minutes)
+    for _ in range((PASSES if passes is None else passes) - 1):
+        fps = run(seq, visible=visible, joints=inside)[0]["fps"]
+        for r in results:
+            r["fps"] = max(r["fps"], fps)
+    return results
 
 
 def ui_thread(data, track_in, seconds=10.0, rate=60.0):
@@ -281,7 +291,8 @@ def main(argv=None):
             print(f"UI thread, tracker in a {u['track_in']}: median {u['median']:.3f} ms, p95 {u['p95']:.3f} ms, "
                   f"tracker {u['tracked fps']:.1f} fps, on the UI thread {u['on the UI thread']}", flush=True)
     note = (f"Python {platform.python_version()}, numpy {np.__version__}, {platform.machine()}, one process on "
-            f"a shared 2-core machine, numpy's BLAS on {'one thread (as in the tracker process)' if BLAS_THREADS == '1' else 'its default threads'}; `python scripts/bench_tracker.py`"
+            f"a shared 2-core machine, numpy's BLAS on {'one thread (as in the tracker process)' if BLAS_THREADS == '1' else 'its default threads'}, "
+            f"frame rates the best of {PASSES} passes; `python scripts/bench_tracker.py`"
             + (f" --frames {args.frames}" if args.frames else "") + f", {time.strftime('%Y-%m-%d')}.")
     if not args.no_write:
         write_section(REPO / "docs" / "benchmarks.md", START, END,
