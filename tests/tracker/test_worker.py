@@ -137,6 +137,24 @@ def test_a_process_that_dies_is_replaced(raw):
     assert process_gone(first) and process_gone(worker.pid)
 
 
+def test_a_frame_sent_while_stopping_ends_quietly(raw):
+    """stop() closes the child's input while the courier may be sending it a frame: that
+    frame is dropped, with no traceback (make demo printed one as it ended)."""
+    worker = TrackerProcess(Tracker(), "disparity")
+    worker.start()
+    try:
+        worker.submit(raw, 1.0)
+        assert _wait(lambda: worker.tracked == 1), worker.last_error
+        child = worker._child
+        worker._stop = True
+        child.stdin.close()                    # what stop() does first
+        assert worker._track(raw, 2.0) == (None, None, 0.0)
+        assert worker.restarts == 0
+    finally:
+        worker.stop()
+    assert process_gone(child.pid)
+
+
 def test_without_a_python_to_start_it_tracks_in_a_thread(raw, monkeypatch):
     monkeypatch.setattr(sys, "executable", "/nonexistent/python")
     worker = TrackerProcess(Tracker(), "disparity")

@@ -61,7 +61,7 @@ class TrackerProcess(TrackerWorker):
                     self.last_error = self.in_process
                     return super()._track(depth, timestamp)
             kind, payload = _exchange(child, depth, timestamp)
-        except SPAWN_ERRORS as exc:
+        except SPAWN_ERRORS + (ValueError,) as exc:    # ValueError: stop() closed its input meanwhile
             if self._stop:
                 return None, None, 0.0
             code = None if child is None else _end(child)
