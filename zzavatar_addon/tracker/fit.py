@@ -63,7 +63,6 @@ def _closest_many(q1, qq, x, work):
 
 _M = N_FIT * 3                                          # unknowns: 21 joints x 3
 _R3 = np.arange(3)
-_DIAG = np.arange(_M) * (_M + 1)                        # flat indices of the (63, 63) diagonal
 # n n^T has six distinct entries; _SYM[r][s] is the one at (r, s)
 _I6, _J6 = np.array([0, 0, 0, 1, 1, 2]), np.array([0, 1, 2, 1, 2, 2])
 _SYM = ((0, 1, 2), (1, 3, 4), (2, 4, 5))
@@ -212,11 +211,7 @@ def fit_many(jobs, params=FitParams, iterations=None):
     prior = np.stack([x[b] if j.prior is None else j.prior for b, j in enumerate(jobs)])
     for it in range(iters):
         # data term: every point to its nearest capsule surface (robust Cauchy weights)
-        t, sd = _closest_many(q1, qq, x, work)
-        sd -= radii[:, :, None]
-        k = np.argmin(np.abs(sd, out=work[3]), 1)
-        at = flat_c + k * n
-        d = sd.ravel()[at]
+        t, k, at, d = _nearest_surfaces(q1, qq, x, radii, work, flat_c)
         inl = (np.abs(d) < params.data_outlier) & valid
         tt = t.ravel()[at]
         xt = np.ascontiguousarray(x.transpose(0, 2, 1)).ravel()
@@ -242,7 +237,7 @@ def fit_many(jobs, params=FitParams, iterations=None):
         dst = [fixed_dst]
         # free space: axis samples must project onto the user and not in front of the surface
         if use_fs:
-            s = (1 - FS_T)[:, None] * x[:, FS_A] + FS_T[:, None] * x[:, FS_B]
+            s = _axis_samples(x)
             res = s - pulls.targets(s)
             fb, fi = np.nonzero(np.any(res != 0, axis=2))
             if len(fb):
@@ -273,14 +268,11 @@ def fit_many(jobs, params=FitParams, iterations=None):
         step *= np.where(mx > 0.15, 0.15 / np.maximum(mx, 1e-300), 1.0)[:, None, None]
         x = x + step
     # final association for support and quality
-    _, sd = _closest_many(q1, qq, x, work)
-    sd -= radii[:, :, None]
-    k = np.argmin(np.abs(sd, out=work[3]), 1)
-    d = sd.ravel()[flat_c + k * n]
+    _, k, _, d = _nearest_surfaces(q1, qq, x, radii, work, flat_c)
     inl = np.abs(d) < 0.05
     outside = [None] * nb
     if use_fs:
-        s = (1 - FS_T)[:, None] * x[:, FS_A] + FS_T[:, None] * x[:, FS_B]
+        s = _axis_samples(x)
         far = np.linalg.norm(s - pulls.targets(s), axis=2) > 0.05
         outside = far.mean(1).tolist()
     results = []
@@ -291,6 +283,22 @@ def fit_many(jobs, params=FitParams, iterations=None):
             stats["outside"] = outside[b]
         results.append((x[b], np.bincount(kb[ib], minlength=c), stats))
     return results
+
+
+def _nearest_surfaces(q1, qq, x, radii, work, flat_c):
+    """Per point of every fit: the parameters t (B, C, N) on all capsule axes, its nearest
+    capsule surface k (B, N), that entry's flat index in (B, C, N) and the signed distance
+    to it (B, N) (negative inside)."""
+    t, sd = _closest_many(q1, qq, x, work)
+    sd -= radii[:, :, None]
+    k = np.argmin(np.abs(sd, out=work[3]), 1)
+    at = flat_c + k * sd.shape[2]
+    return t, k, at, sd.ravel()[at]
+
+
+def _axis_samples(x):
+    """The free-space samples (B, S, 3) along every capsule axis of joints x (B, 21, 3)."""
+    return (1 - FS_T)[:, None] * x[:, FS_A] + FS_T[:, None] * x[:, FS_B]
 
 
 def _joint_rows(xl, params):

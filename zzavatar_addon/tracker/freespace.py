@@ -9,7 +9,6 @@ class FreeSpace:
     def __init__(self, camera, z, user_mask, max_user_pixels=600):
         self.camera = camera
         self.z = z
-        self.mask = user_mask
         vv, uu = np.nonzero(user_mask)
         if len(uu) > max_user_pixels:
             pick = np.linspace(0, len(uu) - 1, max_user_pixels).astype(np.int64)

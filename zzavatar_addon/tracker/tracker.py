@@ -40,7 +40,6 @@ class Tracker:
         self.status = "no user"
         self._keep = None
         self._refused = []          # (torso centre, scene frame, headed) of recent refusals
-        self._off_head = {}         # user id: detections in a row of a head far from the fitted one
 
     def reset(self):
         """Forget every user, the floor and the background."""
@@ -48,7 +47,6 @@ class Tracker:
         self.scene.reset()
         self.status = "no user"
         self._refused = []
-        self._off_head = {}
 
     def process(self, depth, unit, timestamp=0.0, gravity=None):
         """Track one frame; returns a PoseSample per user seen in it, nearest first."""
@@ -109,7 +107,6 @@ class Tracker:
                 self.users[uid].missed += 1
                 if self.users[uid].missed > LOST_FRAMES:
                     del self.users[uid]
-                    self._off_head.pop(uid, None)
         samples.sort(key=lambda s: s.positions[1, 2])
         self.status = (f"tracking {len(samples)} user{'s' if len(samples) != 1 else ''}"
                        if samples else "no user")
@@ -122,11 +119,10 @@ class Tracker:
         _, x, seen = found
         head = F["HEAD"]
         off = bool(seen[head]) and np.linalg.norm(user.predicted()[head] - x[head]) > LOST_HEAD
-        count = self._off_head.get(user.id, 0) + 1 if off else 0
-        if count >= LOST_DETECTIONS:
+        user.off_head = user.off_head + 1 if off else 0
+        if user.off_head >= LOST_DETECTIONS:
             user.restart(x)
-            count = 0
-        self._off_head[user.id] = count
+            user.off_head = 0
 
     def _match(self, blobs, up):
         """(blob, user or None) pairs: each blob with the user whose torso was nearest, measured

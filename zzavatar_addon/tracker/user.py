@@ -141,18 +141,18 @@ def update_users(plans, params, camera, floor=None):
     round after its last."""
     steps = [(p, _fits(p)) for p in plans]
     while steps:
-        todo = []
+        todo = []                         # (plan, its fits, FitJob, iterations)
         for p, fits in steps:
-            job = next(fits, None)
-            if job is not None:
-                todo.append((p, fits) + job)
-        for iters in sorted({t[3] for t in todo}):
-            group = [t for t in todo if t[3] == iters]
-            for (p, *_), fit in zip(group, fit_many([t[2] for t in group], params, iters)):
+            step = next(fits, None)
+            if step is not None:
+                todo.append((p, fits) + step)
+        for iters in sorted({it for *_, it in todo}):
+            group = [(p, job) for p, _, job, it in todo if it == iters]
+            for (p, _), fit in zip(group, fit_many([job for _, job in group], params, iters)):
                 c = _cost(fit[2])
                 if p.best is None or c < p.best[0]:
                     p.best = (c,) + fit
-        steps = [t[:2] for t in todo]
+        steps = [(p, fits) for p, fits, *_ in todo]
     for p in plans:
         p.user.finish(p, camera, floor)
 
@@ -198,6 +198,7 @@ class User:
         self.centre = None
         self.quality = 0.0
         self.statures = []               # the last statures measured on the body parts found
+        self.off_head = 0                # detections in a row of a head far from the fitted one
 
     # ------------------------------------------------------------------ per frame
     def points(self, q):
