@@ -43,7 +43,7 @@ import numpy as np  # noqa: E402
 
 from zzavatar_addon.core.skeleton import INDEX  # noqa: E402
 from zzavatar_addon.evaluation import synthetic  # noqa: E402
-from zzavatar_addon.evaluation.real_depth import check, legs_not_tracked, person_points, read_depth  # noqa: E402
+from zzavatar_addon.evaluation.real_depth import check, legs_check, person_points, read_depth  # noqa: E402
 from zzavatar_addon.evaluation.noting import NotingTracker  # noqa: E402
 from zzavatar_addon.evaluation.score import run  # noqa: E402
 from zzavatar_addon.tracker.camera import default_camera  # noqa: E402
@@ -52,7 +52,7 @@ from zzavatar_addon.tracker.tracker import Tracker  # noqa: E402
 
 START, END = "<!-- tracker:start -->", "<!-- tracker:end -->"
 SEQUENCES = ("walk", "wave", "jacks", "jumps", "upper", "two", "three", "leave",
-             "two-1", "two-2", "two-3", "three-1", "three-2", "three-3")
+             "two-1", "two-2", "two-3", "three-1", "three-2", "three-3", "room")
 # the touching scenes again with other sensor noise and spacing: (seed, centres apart m)
 VARIANTS = {"1": (1, 0.5), "2": (2, 0.45), "3": (3, 0.55)}
 PASSES = 3                # each timed this many times, the best kept
@@ -106,12 +106,18 @@ def bench_real(path):
     res = {"first": first, "users": len(out), "users later": len(later), "fps": fps,
            "fps learnt": fps_learnt, "unit": unit}
     if out:
-        s = out[0]
-        res["check"] = check(s, person_points(to_metres(depth, unit), default_camera()),
-                             default_camera().subsampled(2))
-        res["states"] = {n: int(s.states[INDEX[n]]) for n in CHECKED}
-        res["legs not tracked"] = legs_not_tracked(s)
+        points, cam = person_points(to_metres(depth, unit), default_camera()), default_camera()
+        res["check"] = check(out[0], points, cam.subsampled(2))
+        res["states"] = {n: int(out[0].states[INDEX[n]]) for n in CHECKED}
+        res["legs"] = legs_check(out[0], points, cam)
+        # every other user of the frame too (a room with several people)
+        res["passing"] = sum(_passes(check(s, points, cam.subsampled(2)), legs_check(s, points, cam))
+                             for s in out)
     return res
+
+
+def _passes(checked, legs):
+    return all(v[0] for v in checked.values()) and legs[0]
 
 
 def make_sequence(name, data, frames):
@@ -119,6 +125,8 @@ def make_sequence(name, data, frames):
         return synthetic.upper_body(data, frames=frames)
     if name in ("two", "three"):
         return synthetic.touching(data, 2 if name == "two" else 3, frames=frames)
+    if name == "room":
+        return synthetic.room(data, frames=frames)
     if name.startswith(("two-", "three-")):
         kind, variant = name.split("-")
         seed, apart = VARIANTS[variant]
@@ -192,13 +200,13 @@ def render(real, synth, ui, note):
     lines = ["## Depth tracker (issue 12)", "", note, "", "### Real Kinect v1 frames (cold start, fed the frame "
              f"{COLD} times)", "",
              "| frame | unit | first skeleton | users | head | shoulders L/R | elbows L/R | hands L/R | "
-             "shoulder width, upper arms, forearms (m) | legs not tracked | check | fps (320x240), "
+             "shoulder width, upper arms, forearms (m) | legs | check | users passing it | fps (320x240), "
              f"frames {COLD}-{COLD + SPEED_FRAMES} | fps once the still room is learnt (frames {LEARNT}-"
              f"{LEARNT + SPEED_FRAMES}) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, r in real:
         if not r["users"]:
-            lines.append(f"| {name} | {r['unit']} | none | 0 | | | | | | | FAIL | {r['fps']:.0f} | "
+            lines.append(f"| {name} | {r['unit']} | none | 0 | | | | | | | FAIL | 0 | {r['fps']:.0f} | "
                          f"{r['fps learnt']:.0f} |")
             continue
         c, st = r["check"], r["states"]
@@ -209,15 +217,19 @@ def render(real, synth, ui, note):
         lengths = ", ".join(f"{c[k][1]:.2f}" + ("" if c[k][0] else " **x**") for k in (
             "shoulder width", "upper arm left", "upper arm right", "forearm and hand left",
             "forearm and hand right"))
-        ok = all(v[0] for v in c.values()) and r["legs not tracked"]
+        ok = _passes(c, r["legs"])
         lines.append(f"| {name} | {r['unit']} | frame {r['first']} | {r['users']} | {cell('HEAD')} | "
                      f"{cell('SHOULDER_LEFT', 'SHOULDER_RIGHT')} | {cell('ELBOW_LEFT', 'ELBOW_RIGHT')} | "
-                     f"{cell('HAND_LEFT', 'HAND_RIGHT')} | {lengths} | {'yes' if r['legs not tracked'] else 'NO'} | "
-                     f"{'pass' if ok else 'FAIL'} | {r['fps']:.0f} | {r['fps learnt']:.0f}"
+                     f"{cell('HAND_LEFT', 'HAND_RIGHT')} | {lengths} | {r['legs'][1]}{'' if r['legs'][0] else ' **x**'} | "
+                     f"{'pass' if ok else 'FAIL'} | {r['passing']} of {r['users']} | {r['fps']:.0f} | {r['fps learnt']:.0f}"
                      + ("" if r["users later"] == r["users"] else f" (**{r['users later']} users then**)") + " |")
     lines += ["", "Distances are from each joint to the nearest point of the person (limits: hands 8 cm, "
               "shoulders and elbows 12 cm, head 14 cm); the joint's state follows in brackets (2 tracked, "
               "1 inferred, 0 not tracked); a joint out of the picture must be reported not tracked. "
+              "Legs: knees, ankles and feet out of the picture (an upper-body view) must be reported not "
+              "tracked, and those reported tracked must lie within 12 cm of the person's points (a "
+              "full-body view). The detail is the nearest user's; users passing it counts every user of "
+              "the frame. "
               f"The check and the users are those of frame {COLD - 1} of the cold start. Frames per second first while "
               "everything in view is analysed, then once the background learner (pixels still for 60 "
               "frames, 2 s, away from every person) has taken the room: the six Skeltrack frames show "
@@ -267,8 +279,9 @@ def main(argv=None):
         for name, path in real_frames(data):
             r = bench_real(path)
             real.append((name, r))
-            ok = r["users"] and all(v[0] for v in r["check"].values()) and r["legs not tracked"]
+            ok = r["users"] and _passes(r["check"], r["legs"])
             print(f"real {name}: first {r['first']} users {r['users']} {'pass' if ok else 'FAIL'} "
+                  f"({r.get('passing', 0)} of {r['users']} users pass) "
                   f"{r['fps']:.0f} fps, {r['fps learnt']:.0f} once the room is learnt", flush=True)
     for name in SEQUENCES:
         if name not in only:

@@ -2,7 +2,7 @@
 
 import pytest
 
-from zzavatar_addon.evaluation.real_depth import check, legs_not_tracked, person_points, read_depth
+from zzavatar_addon.evaluation.real_depth import check, legs_check, legs_not_tracked, person_points, read_depth
 from zzavatar_addon.tracker.camera import default_camera
 from zzavatar_addon.tracker.frames import to_metres
 from zzavatar_addon.tracker.tracker import Tracker
@@ -39,6 +39,7 @@ def test_every_real_frame_gives_a_skeleton_that_fits_the_person(path):
     failed = {k: round(float(v), 3) for k, (ok, v) in results.items() if not ok}
     assert not failed, failed
     assert legs_not_tracked(out[0])           # head to waist in view: the legs are not there
+    assert legs_check(out[0], points, default_camera()) == (True, "not tracked")
 
 
 def test_the_check_fails_a_wrong_skeleton():
@@ -79,3 +80,23 @@ def test_a_fakenect_pgm_frame_reads_as_disparity(tmp_path):
     depth, unit = read_depth(path)
     assert unit == "disparity" and (depth == raw).all()
     assert len(T().process(depth[::2, ::2], unit)) == 1
+
+
+def test_the_legs_check_takes_a_full_body_view_and_fails_legs_off_the_body():
+    from zzavatar_addon.core.skeleton import INDEX
+    from .helpers import rest_pose_frame
+    raw, _, _ = rest_pose_frame()
+    tr = Tracker()
+    for k in range(COLD_FRAMES):
+        out = tr.process(raw[::2, ::2], "disparity", k / 30)
+    cam = default_camera()
+    points = person_points(to_metres(raw, "disparity"), cam)
+    assert legs_check(out[0], points, cam) == (True, "tracked, on the surface")
+    pos = out[0].positions.copy()
+    pos[INDEX["FOOT_LEFT"]] += [0.0, 0.0, -0.4]            # 40 cm in front of the body
+    ok, what = legs_check(out[0].copy(positions=pos), points, cam)
+    assert not ok and "foot_left" in what
+    pos = out[0].positions.copy()
+    pos[INDEX["KNEE_RIGHT"]] += [0.0, -3.0, 0.0]           # below the picture, still tracked
+    ok, what = legs_check(out[0].copy(positions=pos), points, cam)
+    assert not ok and "knee_right out of view" in what

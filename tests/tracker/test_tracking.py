@@ -246,3 +246,48 @@ def test_a_pelvis_half_turned_against_the_chest_gets_its_legs_swapped():
     assert np.array_equal(x[_SWAP_LEGS][_SWAP_LEGS], x)
     turned = x * np.array([-1.0, 1.0, 1.0])                     # mirrored: turned away, consistent
     assert _half_turned(turned, up) is None
+
+
+@pytest.mark.parametrize("z", [2.5, 3.2])
+def test_a_person_standing_side_on_is_found(z):
+    """Turned 80 degrees from the sensor the torso is too narrow for the usual core (8 cm in
+    from its edges): a shallower one finds it (no user at all before)."""
+    from zzavatar_addon.tracker.rotations import rot_axis
+    turn = rot_axis(np.array([0.0, 1.0, 0.0]), np.radians(80))
+    raw, truth, _ = scene_frame([(0.0, z, 0.9, turn @ arms_down())])
+    tr = Tracker()
+    for k in range(5):
+        out = tr.process(raw[::2, ::2], "disparity", k / 30)
+    assert len(out) == 1
+    spine = [INDEX[n] for n in ("WAIST", "ROOT", "NECK", "HEAD")]
+    assert np.linalg.norm(out[0].positions[spine] - truth[0, spine], axis=1).max() < 0.12
+
+
+def test_the_floor_of_a_busy_room_is_found_on_the_first_frame():
+    """Five people and a sofa leave a quarter of the lower picture's points on the floor: one
+    RANSAC draw missed it on 12 of 40 seeds (then nothing was looked for until frame 5)."""
+    from .helpers import box_mesh
+    people = [(-1.1, 3.4, 0.9, arms_down(70)), (-0.35, 3.0, 0.95, arms_down(40)),
+              (0.15, 3.05, 0.88, arms_down(80)), (0.9, 2.5, 0.92, None), (1.6, 3.5, 0.85, arms_down(60))]
+    raw, _, _ = scene_frame(people, extra=box_mesh((1.2, -0.75, 4.0), (1.6, 0.5, 0.6)), wall_z=4.4)
+    missed = 0
+    for seed in range(40):
+        tr = Tracker(seed=seed)
+        tr.process(raw[::2, ::2], "disparity", 0.0)
+        floor = tr.scene.floor
+        # the floor lies 1 m below the sensor: its height where the people stand, 3 m away
+        missed += floor is None or abs((floor[1] + 3.0 * floor[0][2]) / floor[0][1] - 1.0) > 0.05
+    assert missed == 0, missed
+
+
+def test_a_furnished_room_of_five_gives_five_users_from_a_cold_start():
+    """The benchmark's room (one person half hidden behind another, one turned side-on, two side
+    by side; a side wall, a table, a cabinet): everyone a user of their own within 5 frames."""
+    from zzavatar_addon.evaluation.synthetic import room
+    data = shared_file("bvh", "cmu_13_26_wave.bvh").parents[1]
+    seq = room(data, frames=5)
+    tr = Tracker(seq.camera)
+    for k in range(5):
+        out = tr.process(seq.raw[k, ::2, ::2], "disparity", k / 30)
+    whose = [int(np.argmin(np.linalg.norm(seq.truth[4, :, 1] - s.positions[1], axis=1))) for s in out]
+    assert sorted(whose) == [0, 1, 2, 3, 4] and len({s.user_id for s in out}) == 5

@@ -19,9 +19,11 @@ NEAR_SURFACE = {"HAND_LEFT": 0.08, "HAND_RIGHT": 0.08, "SHOULDER_LEFT": 0.12,
 SHOULDER_WIDTH = (0.22, 0.50)
 UPPER_ARM = (0.18, 0.42)
 FOREARM_HAND = (0.15, 0.50)
-HEAD_TOP = 0.30              # m: the head joint lies this near the silhouette's top at most
+HEAD_TOP = 0.30              # m: the head joint lies this near the silhouette's top at most ...
+HEAD_COLUMN = 0.2            # ... the top of the points this near it across
 LEGS = ("HIP_LEFT", "KNEE_LEFT", "ANKLE_LEFT", "FOOT_LEFT",
         "HIP_RIGHT", "KNEE_RIGHT", "ANKLE_RIGHT", "FOOT_RIGHT")
+LEG_NEAR = 0.12              # m: a tracked knee, ankle or foot this near the person's points at most
 
 
 def read_depth(path):
@@ -156,7 +158,11 @@ def check(sample, points, camera=None):
         if len(behind):
             ok &= float(np.min(np.linalg.norm(behind - p[INDEX[name]], axis=1))) > d
         out[name] = (ok, d)
-    top = float(np.max(points[:, 1]))
+    # the top of the silhouette above the head: the points beside it within a head's reach
+    # (not the top of someone nearer, for a user behind another)
+    hp = p[INDEX["HEAD"]]
+    column = points[(np.abs(points[:, 0] - hp[0]) < HEAD_COLUMN) & (np.abs(points[:, 2] - hp[2]) < BEHIND)]
+    top = float(np.max(column[:, 1])) if len(column) else -np.inf
     head_gap = top - p[INDEX["HEAD"], 1]
     out["head near the top"] = (0.0 <= head_gap <= HEAD_TOP, head_gap)
     width = float(np.linalg.norm(p[INDEX["SHOULDER_LEFT"]] - p[INDEX["SHOULDER_RIGHT"]]))
@@ -171,6 +177,31 @@ def check(sample, points, camera=None):
         out[f"upper arm {side.lower()}"] = (UPPER_ARM[0] <= upper <= UPPER_ARM[1], upper)
         out[f"forearm and hand {side.lower()}"] = (FOREARM_HAND[0] <= lower <= FOREARM_HAND[1], lower)
     return out
+
+
+def legs_check(sample, points, camera):
+    """(passed, what) for the legs, as far as a depth image can tell: every knee, ankle and
+    foot out of the picture (an upper-body view) reported not tracked, and every one reported
+    tracked on the person's surface (a full-body view)."""
+    p, bad, tracked = sample.positions, [], 0
+    far = points[:, 2] > p[INDEX["TORSO"], 2] + BEHIND
+    behind, points = points[far], points[~far]
+    for name in LEGS:
+        if name.startswith("HIP"):
+            continue
+        j = INDEX[name]
+        u, v = camera.project(p[j])
+        inside = 0 <= u < camera.width and 0 <= v < camera.height
+        if sample.states[j] == 0:
+            continue
+        tracked += 1
+        d = float(np.min(np.linalg.norm(points - p[j], axis=1)))
+        if not inside or d > LEG_NEAR or (len(behind) and
+                                          float(np.min(np.linalg.norm(behind - p[j], axis=1))) <= d):
+            bad.append(f"{name.lower()} {'out of view' if not inside else f'{d * 100:.0f} cm'}")
+    if bad:
+        return False, ", ".join(bad)
+    return True, "tracked, on the surface" if tracked else "not tracked"
 
 
 def legs_not_tracked(sample):

@@ -212,9 +212,10 @@ def render_sequence(name, shared_dir, frames=None, seed=0, camera=None, avatar=N
 
 
 def render_scene(name, people, frames=None, seed=0, camera=None, avatar=None, wall_z=4.6,
-                 sensor_height=SENSOR_HEIGHT, note=None):
+                 sensor_height=SENSOR_HEIGHT, note=None, furniture=()):
     """Render several people (motion, scale, (dx, dz) offset) in one room to raw depth; the
-    sensor stands sensor_height m above the floor. Truth (F, P, 25, 3)."""
+    sensor stands sensor_height m above the floor; furniture: (vertices, triangles) meshes
+    standing in the room. Truth (F, P, 25, 3)."""
     camera = camera or default_camera()
     avatar = avatar or Avatar()
     drop = sensor_height - SENSOR_HEIGHT
@@ -227,6 +228,8 @@ def render_scene(name, people, frames=None, seed=0, camera=None, avatar=None, wa
     n = n if frames is None else min(frames, n)
     rng = np.random.default_rng(seed)
     room = room_depth(camera, floor_y=-sensor_height, wall_z=wall_z)
+    for verts, faces in furniture:
+        room = rasterize(camera, verts, faces, zbuf=room)
     raw = np.empty((n, camera.height, camera.width), np.uint16)
     truth = np.empty((n, len(people), len(JOINTS), 3))
     for f in range(n):
@@ -266,3 +269,37 @@ def touching(shared_dir, count=2, frames=None, seed=0, apart=0.5):
     return render_scene(f"{count} touching", people, frames=frames, seed=seed,
                         note=f"{count} people side by side at 2.8 m, centres {apart} m apart "
                         "(shoulders and arms touching): " + ", ".join(c[0] for c in choices[:count]))
+
+
+def box(low, high):
+    """Vertices and triangles of an axis-aligned box from corner low to corner high (m)."""
+    v = np.array([[x, y, z] for x in (low[0], high[0]) for y in (low[1], high[1])
+                  for z in (low[2], high[2])], float)
+    f = [(0, 1, 3), (0, 3, 2), (4, 6, 7), (4, 7, 5), (0, 4, 5), (0, 5, 1), (2, 3, 7), (2, 7, 6),
+         (0, 2, 6), (0, 6, 4), (1, 5, 7), (1, 7, 3)]
+    return v, np.array(f)
+
+
+# (motion, scale, x, z): people standing about a room at 2.0 to 3.4 m, the last two side by side
+ROOM_PEOPLE = (("stand", 0.9, -0.75, 2.0), ("wave", 0.92, 0.1, 2.4), ("stand", 0.97, -0.75, 3.4),
+               ("wave_late", 0.88, 0.85, 3.2), ("stand", 0.95, 1.35, 3.2))
+
+
+def room(shared_dir, frames=None, seed=0):
+    """Five people in a furnished room: one half hidden behind another, one turned side-on
+    (CMU 13_26 at 23.8 s), the last two 0.5 m apart; a side wall, a table and a cabinet."""
+    people = []
+    for name, scale, x, z in ROOM_PEOPLE:
+        m = make_motion(name, shared_dir)
+        m.root = m.root.copy()
+        m.root[:, 0] -= m.root[0, 0]
+        m.root[:, 2] += z - m.root[0, 2]
+        people.append((m, scale, (x, 0.0)))
+    floor = -SENSOR_HEIGHT
+    furniture = (box((2.3, floor, 1.0), (2.5, 1.5, 4.6)),               # a side wall
+                 box((-0.4, floor, 3.9), (0.5, floor + 0.75, 4.5)),      # a table by the back wall
+                 box((-2.3, floor, 3.8), (-1.8, floor + 1.9, 4.4)))      # a tall cabinet
+    return render_scene("room", people, frames=frames, seed=seed, furniture=furniture,
+                        note="5 people in a furnished room at 2.0-3.4 m (one half hidden behind "
+                        "another, one turned side-on, two side by side 0.5 m apart): "
+                        + ", ".join(p[0] for p in ROOM_PEOPLE))

@@ -106,6 +106,9 @@ def medial_curve(points, dist, band=BAND):
 HEAD_LENGTH = (0.12, 0.55)   # m beyond the torso core: neck and head
 HEAD_OFF_CENTRE, HEAD_OFF_MIN = 0.6, 0.08   # the neck leaves the torso this near its middle
 HEAD_RISE = 0.12             # m the top of the head rises above the torso core at least
+HEAD_FAR_LENGTH, HEAD_FAR_RISE = 1.0, 0.3   # m: a head reached from a core low on the belly ...
+HEAD_COLUMN = 0.12           # ... stays this near the core's middle across, all the way up ...
+HEAD_FAR_CORE = 0.045        # ... from a core this narrow at most (m, half its width)
 ARM_MIN = 0.38
 FAR_HAND = 0.08          # m: a limb point this much farther from the shoulder than the curve's end is the hand
 LEG_DROP = 0.2               # a leg's tip lies this far below the torso core at least
@@ -140,6 +143,13 @@ def label_limbs(parts, points, up, lat):
                 and abs(lr) < max(HEAD_OFF_CENTRE * half, HEAD_OFF_MIN) and ht > top + HEAD_RISE):
             cand_head.append(limb)
     head = min(cand_head, key=lambda l: abs(l.root_lateral)) if cand_head else None
+    if head is None and half < HEAD_FAR_CORE:
+        # a torso half hidden (by someone in front) leaves a narrow core low on the belly: the
+        # head is then a longer limb, rising straight above the core's middle all the way
+        column = [(float(np.abs((l.curve - c) @ lat).max()), l) for l in parts.limbs
+                  if l.length <= HEAD_FAR_LENGTH and l.tip_height > top + HEAD_FAR_RISE]
+        column = [(off, l) for off, l in column if off < HEAD_COLUMN]
+        head = min(column, key=lambda x: x[0])[1] if column else None
     if head is not None:
         head.kind = "head"
     found = {"arm": [], "leg": []}
@@ -189,6 +199,8 @@ def _middle(curve, a, b, la, lb):
 
 
 TEMPLATE_STATURE = 1.9707
+CROWN_TO_SHOULDERS = 0.32   # m (x scale) from the top of the head down to the shoulders
+LOW_CORE = 0.15             # m (x scale): a core top this far below that is low on the belly
 
 
 def estimate_scale(parts, up):
@@ -213,7 +225,12 @@ def initial_pose(parts, up, lat):
     seen = np.zeros(len(F), bool)
     x = np.empty((len(F), 3))
     depth = 0.1 * s                                      # torso axis behind its front
-    sh = c + up * (parts.top + 0.03 * s)
+    head = next((l for l in parts.limbs if l.kind == "head"), None)
+    top = parts.top + 0.03 * s
+    if head is not None and not head.cut and head.tip_height - CROWN_TO_SHOULDERS * s > top + LOW_CORE * s:
+        # a core low on the belly (the chest half hidden): the shoulders hang below the head
+        top = head.tip_height - CROWN_TO_SHOULDERS * s
+    sh = c + up * top
     # the shoulder joints: beside the torso core's top (a guess the fit corrects: a raised
     # arm or a turn narrows the core)
     width = parts.half_width + 0.06 * s
@@ -237,7 +254,6 @@ def initial_pose(parts, up, lat):
         seen[[F["WAIST"], F["HIP_LEFT"], F["HIP_RIGHT"]]] = True
     seen[F["ROOT"]] = parts.bottom < -0.1
     limbs = {(l.kind, l.side): l for l in parts.limbs if l.kind in ("arm", "leg")}
-    head = next((l for l in parts.limbs if l.kind == "head"), None)
     if head is not None:
         top = head.curve[-1]
         x[F["HEAD"]] = _back(top - up * 0.1 * s, 0.07 * s)

@@ -17,6 +17,7 @@ NEAR, FAR_RANGE = 0.4, 4.6  # metres: where a Kinect v1 sees people
 FLOOR_MARGIN = 0.05         # m above the floor plane: still floor
 FLOOR_EVERY = 30            # frames between floor fits
 FLOOR_RETRY = 5             # ... while none is found (a close, upper-body view may never show one)
+FLOOR_DRAWS = 6             # RANSAC draws on the first frame, while none is found
 GRAPH_NODES = 2600          # a blob larger than this is analysed on every other pixel
 MIN_BLOB = 0.03             # m^2 of surface: smaller components are noise or fragments ...
 LIMB_AREA = 0.12            # ... and smaller ones without a torso's core (an arm cut off by a depth jump)
@@ -28,6 +29,7 @@ FRAGMENT_GAP = 0.3          # m: a fragment this close to a blob is part of it (
 TORSO_SHARE, TORSO_APART = 0.15, 0.3  # another torso: this share of the largest, this far beside it
 TORSO_WIDTH = 0.75          # m: a torso's core is never wider (a wall's, a sofa's is)
 TORSO_AREA = 0.004          # m^2 of torso core: a person's torso (a head's core is far smaller)
+NARROW_CORE = 0.05          # m from the edges: the core of a torso too narrow for CORE_DEPTH's
 PERSON_HEIGHT = (0.25, 2.4) # m: the vertical extent of a person's visible part
 NO_PERSON_KEPT = 15         # frames a group that held no person is passed over while it stays the same:
 SAME_GROUP = (0.03, 2, 0.03)  # its pixel count within 3 %, its box within 2 pixels, its median depth within 3 cm
@@ -153,15 +155,20 @@ class Scene:
     def _update_floor(self, view, gravity):
         h = view.z.shape[0]
         low = view.points[h // 3:][view.valid[h // 3:]].astype(np.float64)
-        if gravity is not None:
-            floor = floor_from_gravity(low, gravity)
-        else:
-            floor = fit_floor_ransac(low, self.rng)
-        if floor is not None:
+        # a room full of legs and furniture can leave RANSAC's draw without the floor (or with a
+        # tilted plane through it): on a first frame, drawn again at once rather than
+        # FLOOR_RETRY frames later (a close, upper-body view, which has none, pays for it once)
+        draws = 1 if gravity is not None or self.frames else FLOOR_DRAWS
+        for _ in range(draws):
+            floor = (floor_from_gravity(low, gravity) if gravity is not None
+                     else fit_floor_ransac(low, self.rng))
+            if floor is None:
+                continue
             # nothing stands under a floor: a plane with points below it is something else
             below = view.points[view.valid] @ floor[0] + floor[1] < -BELOW_FLOOR
             if below.mean() < BELOW_SHARE:
                 self.floor = floor
+                return
 
     # ------------------------------------------------------------------ people
     def foreground(self, view):
@@ -305,30 +312,40 @@ class Scene:
         g = SurfaceGraph(pts, sub, max_link(z, focal), bridge=FRAGMENT_GAP)
         h, w = sub.shape
         border = (g.ys == 0) | (g.ys == h - 1) | (g.xs == 0) | (g.xs == w - 1)
-        if g.n:
-            # the core is eroded within the blob's box and a pixel around it (the same result
-            # as over the whole picture, whose border is no edge either)
-            y0, x0 = max(int(g.ys.min()) - 1, 0), max(int(g.xs.min()) - 1, 0)
-            box = (slice(y0, int(g.ys.max()) + 2), slice(x0, int(g.xs.max()) + 2))
-            g.inner = inner(sub[box], pts[box], max_link(z[box], focal), focal,
-                            CORE_DEPTH)[g.ys - y0, g.xs - x0]
-        else:
-            g.inner = np.zeros(0, bool)
+        g.inner = self._inner(view, mask, g, step, CORE_DEPTH)
         return g, border, step
+
+    @staticmethod
+    def _inner(view, mask, g, step, depth):
+        """The graph's nodes at least `depth` m inside the blob (its torso's core)."""
+        if not g.n:
+            return np.zeros(0, bool)
+        # eroded within the blob's box and a pixel around it (the same result as over the
+        # whole picture, whose border is no edge either)
+        y0, x0 = max(int(g.ys.min()) - 1, 0), max(int(g.xs.min()) - 1, 0)
+        box = (slice(y0, int(g.ys.max()) + 2), slice(x0, int(g.xs.max()) + 2))
+        sub, pts, z = mask[::step, ::step][box], view.points[::step, ::step][box], view.z[::step, ::step][box]
+        focal = view.camera.fx / step
+        return inner(sub, pts, max_link(z, focal), focal, depth)[g.ys - y0, g.xs - x0]
 
     def _split(self, view, mask):
         """The blob of each torso in a group (touching people are split at the geodesic middle)."""
         g, border, step = self._graph(view, mask)
         if g.n < 8:
             return []
-        lab, count = g.components(g.inner)
-        if count == 0:
-            return []
         z = g.points[:, 2]
         node_area = (z * step / view.camera.fx) ** 2
-        area = np.bincount(lab[lab >= 0], weights=node_area[lab >= 0], minlength=count)
-        torsos = np.flatnonzero(area >= TORSO_AREA)
-        if len(torsos) == 0:
+        for depth in (CORE_DEPTH, NARROW_CORE):
+            # a torso seen edge-on (a person turned side-on) or half hidden is too narrow for
+            # the usual core: a shallower one is looked for
+            if depth != CORE_DEPTH:
+                g.inner = self._inner(view, mask, g, step, depth)
+            lab, count = g.components(g.inner)
+            area = np.bincount(lab[lab >= 0], weights=node_area[lab >= 0], minlength=count)
+            torsos = np.flatnonzero(area >= TORSO_AREA)
+            if len(torsos):
+                break
+        else:
             return []
         torsos = self._torsos(g, lab, torsos, area)
         cores = [np.flatnonzero(np.isin(lab, t)) for t in torsos]
