@@ -106,13 +106,13 @@ def bench_real(path):
     res = {"first": first, "users": len(out), "users later": len(later), "fps": fps,
            "fps learnt": fps_learnt, "unit": unit}
     if out:
-        points, cam = person_points(to_metres(depth, unit), default_camera()), default_camera()
-        res["check"] = check(out[0], points, cam.subsampled(2))
+        cam = default_camera()
+        points = person_points(to_metres(depth, unit), cam)
+        # every user of the frame is checked (a room with several people); the nearest in detail
+        checks = [(check(s, points, cam.subsampled(2)), legs_check(s, points, cam)) for s in out]
+        res["check"], res["legs"] = checks[0]
         res["states"] = {n: int(out[0].states[INDEX[n]]) for n in CHECKED}
-        res["legs"] = legs_check(out[0], points, cam)
-        # every other user of the frame too (a room with several people)
-        res["passing"] = sum(_passes(check(s, points, cam.subsampled(2)), legs_check(s, points, cam))
-                             for s in out)
+        res["passing"] = sum(_passes(*c) for c in checks)
     return res
 
 

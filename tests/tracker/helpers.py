@@ -5,7 +5,7 @@ import numpy as np
 from zzavatar_addon.core.skeleton import INDEX, JOINTS
 from zzavatar_addon.evaluation.motion import fk
 from zzavatar_addon.evaluation.render import kinect_raw, rasterize, room_depth
-from zzavatar_addon.evaluation.synthetic import SENSOR_HEIGHT, Avatar
+from zzavatar_addon.evaluation.synthetic import SENSOR_HEIGHT, Avatar, box
 from zzavatar_addon.tracker.camera import default_camera
 from zzavatar_addon.tracker.rotations import rot_axis
 
@@ -59,13 +59,10 @@ def rest_pose_frame(x=0.0, z=2.8, scale=0.9, rot=None, seed=0, extra=None, perso
 
 
 def box_mesh(centre, size):
-    """Vertices and triangles of an axis-aligned box."""
+    """Vertices and triangles of an axis-aligned box of `size` about `centre`."""
     c = np.asarray(centre, float)
     s = np.asarray(size, float) / 2
-    v = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], float) * s + c
-    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
-    f = [(a, b, c_) for a, b, c_, d in quads] + [(a, c_, d) for a, b, c_, d in quads]
-    return v, np.array(f)
+    return box(c - s, c + s)
 
 
 def note_frames(source, frames):

@@ -78,13 +78,9 @@ def test_a_person_turned_away_with_an_arm_across_is_fitted_again():
     """Turned 50-60 degrees from the sensor, an arm across the body: the first skeleton is too
     small and the fit folds (the head down on the shoulders); the stature measured later and
     the head found again and again far from the fitted one restart it."""
-    from zzavatar_addon.evaluation.synthetic import make_motion, render_scene
+    from zzavatar_addon.evaluation.synthetic import render_scene, starting_at
     data = shared_file("bvh", "cmu_13_26_wave.bvh").parents[1]
-    m = make_motion("wave_late", data)
-    m.root = m.root.copy()
-    m.root[:, 0] -= m.root[0, 0]
-    m.root[:, 2] += 2.8 - m.root[0, 2]
-    seq = render_scene("turned", [(m, 0.88, (0.0, 0.0))], seed=5)
+    seq = render_scene("turned", [(starting_at("wave_late", data, 2.8), 0.88, (0.0, 0.0))], seed=5)
     res = run(seq)[0]
     head = [np.linalg.norm(s.positions[INDEX["HEAD"]] - seq.truth[i, 0, INDEX["HEAD"]])
             for i, s in enumerate(res["samples"]) if s is not None and i >= len(seq.raw) // 2]

@@ -145,19 +145,13 @@ def check(sample, points, camera=None):
     value is then None)."""
     out = {}
     p = sample.positions
-    far = points[:, 2] > p[INDEX["TORSO"], 2] + BEHIND
-    behind, points = points[far], points[~far]
+    points, behind = _split_behind(sample, points)
     for name, limit in NEAR_SURFACE.items():
-        if camera is not None and sample.states[INDEX[name]] == 0:
-            u, v = camera.project(p[INDEX[name]])
-            if not (0 <= u < camera.width and 0 <= v < camera.height):
-                out[name] = (True, None)
-                continue
-        d = float(np.min(np.linalg.norm(points - p[INDEX[name]], axis=1)))
-        ok = d <= limit and sample.states[INDEX[name]] > 0
-        if len(behind):
-            ok &= float(np.min(np.linalg.norm(behind - p[INDEX[name]], axis=1))) > d
-        out[name] = (ok, d)
+        if camera is not None and sample.states[INDEX[name]] == 0 and not _in_picture(camera, p[INDEX[name]]):
+            out[name] = (True, None)
+            continue
+        d, nearest = _to_person(p[INDEX[name]], points, behind)
+        out[name] = (nearest and d <= limit and sample.states[INDEX[name]] > 0, d)
     # the top of the silhouette above the head: the points beside it within a head's reach
     # (not the top of someone nearer, for a user behind another)
     hp = p[INDEX["HEAD"]]
@@ -184,24 +178,38 @@ def legs_check(sample, points, camera):
     foot out of the picture (an upper-body view) reported not tracked, and every one reported
     tracked on the person's surface (a full-body view)."""
     p, bad, tracked = sample.positions, [], 0
-    far = points[:, 2] > p[INDEX["TORSO"], 2] + BEHIND
-    behind, points = points[far], points[~far]
+    points, behind = _split_behind(sample, points)
     for name in LEGS:
-        if name.startswith("HIP"):
-            continue
         j = INDEX[name]
-        u, v = camera.project(p[j])
-        inside = 0 <= u < camera.width and 0 <= v < camera.height
-        if sample.states[j] == 0:
+        if name.startswith("HIP") or sample.states[j] == 0:
             continue
         tracked += 1
-        d = float(np.min(np.linalg.norm(points - p[j], axis=1)))
-        if not inside or d > LEG_NEAR or (len(behind) and
-                                          float(np.min(np.linalg.norm(behind - p[j], axis=1))) <= d):
-            bad.append(f"{name.lower()} {'out of view' if not inside else f'{d * 100:.0f} cm'}")
+        d, nearest = _to_person(p[j], points, behind)
+        if not _in_picture(camera, p[j]):
+            bad.append(f"{name.lower()} out of view")
+        elif d > LEG_NEAR or not nearest:
+            bad.append(f"{name.lower()} {d * 100:.0f} cm")
     if bad:
         return False, ", ".join(bad)
     return True, "tracked, on the surface" if tracked else "not tracked"
+
+
+def _split_behind(sample, points):
+    """The frame's points (N, 3) as (the user's side, those more than BEHIND m behind their chest)."""
+    far = points[:, 2] > sample.positions[INDEX["TORSO"], 2] + BEHIND
+    return points[~far], points[far]
+
+
+def _to_person(q, points, behind):
+    """A joint's distance to the nearest point on the user's side, and whether that is nearer
+    than everything behind the user."""
+    d = float(np.min(np.linalg.norm(points - q, axis=1)))
+    return d, not len(behind) or float(np.min(np.linalg.norm(behind - q, axis=1))) > d
+
+
+def _in_picture(camera, q):
+    u, v = camera.project(q)
+    return bool(0 <= u < camera.width and 0 <= v < camera.height)
 
 
 def legs_not_tracked(sample):

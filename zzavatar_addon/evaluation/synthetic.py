@@ -255,17 +255,22 @@ def upper_body(shared_dir, frames=None, seed=0):
                         "head to hips in view")
 
 
+def starting_at(name, shared_dir, z):
+    """The named motion moved to start at x = 0, z m from the sensor."""
+    m = make_motion(name, shared_dir)
+    m.root = m.root.copy()
+    m.root[:, 0] -= m.root[0, 0]
+    m.root[:, 2] += z - m.root[0, 2]
+    return m
+
+
 def touching(shared_dir, count=2, frames=None, seed=0, apart=0.5):
     """Two or three people side by side at 2.8 m, shoulder to shoulder (centres 0.5 m apart)."""
     choices = [("wave", 0.92), ("stand", 0.9), ("wave_late", 0.88)]
     people = []
     for k in range(count):
         name, scale = choices[k]
-        m = make_motion(name, shared_dir)
-        m.root = m.root.copy()
-        m.root[:, 0] -= m.root[0, 0]
-        m.root[:, 2] += 2.8 - m.root[0, 2]
-        people.append((m, scale, ((k - (count - 1) / 2) * apart, 0.0)))
+        people.append((starting_at(name, shared_dir, 2.8), scale, ((k - (count - 1) / 2) * apart, 0.0)))
     return render_scene(f"{count} touching", people, frames=frames, seed=seed,
                         note=f"{count} people side by side at 2.8 m, centres {apart} m apart "
                         "(shoulders and arms touching): " + ", ".join(c[0] for c in choices[:count]))
@@ -288,13 +293,7 @@ ROOM_PEOPLE = (("stand", 0.9, -0.75, 2.0), ("wave", 0.92, 0.1, 2.4), ("stand", 0
 def room(shared_dir, frames=None, seed=0):
     """Five people in a furnished room: one half hidden behind another, one turned side-on
     (CMU 13_26 at 23.8 s), the last two 0.5 m apart; a side wall, a table and a cabinet."""
-    people = []
-    for name, scale, x, z in ROOM_PEOPLE:
-        m = make_motion(name, shared_dir)
-        m.root = m.root.copy()
-        m.root[:, 0] -= m.root[0, 0]
-        m.root[:, 2] += z - m.root[0, 2]
-        people.append((m, scale, (x, 0.0)))
+    people = [(starting_at(name, shared_dir, z), scale, (x, 0.0)) for name, scale, x, z in ROOM_PEOPLE]
     floor = -SENSOR_HEIGHT
     furniture = (box((2.3, floor, 1.0), (2.5, 1.5, 4.6)),               # a side wall
                  box((-0.4, floor, 3.9), (0.5, floor + 0.75, 4.5)),      # a table by the back wall

@@ -146,10 +146,10 @@ def label_limbs(parts, points, up, lat):
     if head is None and half < HEAD_FAR_CORE:
         # a torso half hidden (by someone in front) leaves a narrow core low on the belly: the
         # head is then a longer limb, rising straight above the core's middle all the way
-        column = [(float(np.abs((l.curve - c) @ lat).max()), l) for l in parts.limbs
-                  if l.length <= HEAD_FAR_LENGTH and l.tip_height > top + HEAD_FAR_RISE]
-        column = [(off, l) for off, l in column if off < HEAD_COLUMN]
-        head = min(column, key=lambda x: x[0])[1] if column else None
+        offs = [(float(np.abs((l.curve - c) @ lat).max()), k) for k, l in enumerate(parts.limbs)
+                if l.length <= HEAD_FAR_LENGTH and l.tip_height > top + HEAD_FAR_RISE]
+        off, k = min(offs, default=(np.inf, None))
+        head = parts.limbs[k] if off < HEAD_COLUMN else None
     if head is not None:
         head.kind = "head"
     found = {"arm": [], "leg": []}
@@ -226,11 +226,11 @@ def initial_pose(parts, up, lat):
     x = np.empty((len(F), 3))
     depth = 0.1 * s                                      # torso axis behind its front
     head = next((l for l in parts.limbs if l.kind == "head"), None)
-    top = parts.top + 0.03 * s
-    if head is not None and not head.cut and head.tip_height - CROWN_TO_SHOULDERS * s > top + LOW_CORE * s:
+    shoulders = parts.top + 0.03 * s                     # their height above the core's centre
+    if head is not None and not head.cut and head.tip_height - CROWN_TO_SHOULDERS * s > shoulders + LOW_CORE * s:
         # a core low on the belly (the chest half hidden): the shoulders hang below the head
-        top = head.tip_height - CROWN_TO_SHOULDERS * s
-    sh = c + up * top
+        shoulders = head.tip_height - CROWN_TO_SHOULDERS * s
+    sh = c + up * shoulders
     # the shoulder joints: beside the torso core's top (a guess the fit corrects: a raised
     # arm or a turn narrows the core)
     width = parts.half_width + 0.06 * s

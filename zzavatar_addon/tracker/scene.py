@@ -320,13 +320,8 @@ class Scene:
         """The graph's nodes at least `depth` m inside the blob (its torso's core)."""
         if not g.n:
             return np.zeros(0, bool)
-        # eroded within the blob's box and a pixel around it (the same result as over the
-        # whole picture, whose border is no edge either)
-        y0, x0 = max(int(g.ys.min()) - 1, 0), max(int(g.xs.min()) - 1, 0)
-        box = (slice(y0, int(g.ys.max()) + 2), slice(x0, int(g.xs.max()) + 2))
-        sub, pts, z = mask[::step, ::step][box], view.points[::step, ::step][box], view.z[::step, ::step][box]
-        focal = view.camera.fx / step
-        return inner(sub, pts, max_link(z, focal), focal, depth)[g.ys - y0, g.xs - x0]
+        return _inner_at(mask[::step, ::step], view.points[::step, ::step], view.z[::step, ::step],
+                         view.camera.fx / step, g.ys, g.xs, depth)
 
     def _split(self, view, mask):
         """The blob of each torso in a group (touching people are split at the geodesic middle)."""
@@ -465,14 +460,20 @@ class Scene:
 
 def _has_core(view, labels, c):
     """Whether component c of labels holds a torso's core (CORE_DEPTH from its edges and depth
-    jumps, TORSO_AREA of it), eroded within its box."""
-    ys, xs = np.nonzero(labels == c)
-    box = (slice(max(int(ys.min()) - 1, 0), int(ys.max()) + 2),
-           slice(max(int(xs.min()) - 1, 0), int(xs.max()) + 2))
+    jumps, TORSO_AREA of it)."""
+    mask = labels == c
+    ys, xs = np.nonzero(mask)
     focal = view.camera.fx
-    z = view.z[box]
-    core = inner(labels[box] == c, view.points[box], max_link(z, focal), focal, CORE_DEPTH)
-    return float(((z[core] / focal) ** 2).sum()) >= TORSO_AREA
+    core = _inner_at(mask, view.points, view.z, focal, ys, xs, CORE_DEPTH)
+    return float(((view.z[ys[core], xs[core]] / focal) ** 2).sum()) >= TORSO_AREA
+
+
+def _inner_at(mask, points, z, focal, ys, xs, depth):
+    """graph.inner of mask at its pixels (ys, xs), eroded within their box and a pixel around
+    it (the same result as over the whole picture, whose border is no edge either)."""
+    y0, x0 = max(int(ys.min()) - 1, 0), max(int(xs.min()) - 1, 0)
+    box = (slice(y0, int(ys.max()) + 2), slice(x0, int(xs.max()) + 2))
+    return inner(mask[box], points[box], max_link(z[box], focal), focal, depth)[ys - y0, xs - x0]
 
 
 def _signature(view, mask):
